@@ -1,0 +1,172 @@
+"""The study domain (DESIGN.md §4): what is judged and where candidates come from."""
+import uuid
+
+from django.conf import settings
+from django.core.validators import MaxValueValidator, MinValueValidator
+from django.db import models
+
+
+class System(models.Model):
+    """A named source of candidates. Raters never see it."""
+
+    class Kind(models.TextChoices):
+        GROUND_TRUTH = "ground_truth", "Ground truth"
+        BUILTIN = "builtin", "Built-in model"
+        IMPORTED = "imported", "Imported outputs"
+        ATTENTION = "attention", "Attention-check distractor"
+
+    class Generator(models.TextChoices):
+        NONE = "", "—"
+        MOTION2TEXT = "motion2text", "motion → text"
+        TEXT2MOTION = "text2motion", "text → motion"
+
+    name = models.CharField(max_length=100, unique=True)
+    kind = models.CharField(max_length=20, choices=Kind.choices, default=Kind.IMPORTED)
+    generator = models.CharField(max_length=20, choices=Generator.choices, blank=True, default="")
+    # Checkpoint name in the worker's registry and decoding parameters (beam size, top-k, temperature...).
+    checkpoint = models.CharField(max_length=200, blank=True)
+    decoding = models.JSONField(default=dict, blank=True)
+    description = models.TextField(blank=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["name"]
+
+    def __str__(self):
+        return self.name
+
+
+class MotionClip(models.Model):
+    """Joint positions (T, J, 3) float32 in metres, stored as .npy in media storage."""
+
+    class Skeleton(models.TextChoices):
+        HUMANML3D = "humanml3d", "HumanML3D (22 joints, 20 fps)"
+        KIT = "kit", "KIT-ML (21 joints, 12.5 fps)"
+
+    # The public, opaque id: clip URLs carry only this, never the system or file name.
+    uid = models.UUIDField(default=uuid.uuid4, unique=True, editable=False)
+    joints = models.FileField(upload_to="clips/")
+    features = models.FileField(upload_to="features/", blank=True)
+    skeleton = models.CharField(max_length=20, choices=Skeleton.choices, default=Skeleton.HUMANML3D)
+    fps = models.FloatField(default=20.0)
+    n_frames = models.PositiveIntegerField()
+    n_joints = models.PositiveSmallIntegerField()
+    source = models.CharField(max_length=300, blank=True, help_text="Where the clip came from, for researchers only.")
+    sha256 = models.CharField(max_length=64, db_index=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    def __str__(self):
+        return f"{self.source or self.uid} ({self.n_frames} frames)"
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_frames / self.fps if self.fps else 0.0
+
+
+class Study(models.Model):
+    class Kind(models.TextChoices):
+        CAPTION_RANKING = "caption_ranking", "Caption ranking (motion → text)"
+        MOTION_RANKING = "motion_ranking", "Motion ranking (text → motion)"
+
+    class Status(models.TextChoices):
+        DRAFT = "draft", "Draft"
+        GENERATING = "generating", "Generating"
+        READY = "ready", "Ready"
+        LIVE = "live", "Live"
+        CLOSED = "closed", "Closed"
+
+    class Provider(models.TextChoices):
+        INHOUSE = "inhouse", "In-house invite link"
+        PROLIFIC = "prolific", "Prolific"
+        MTURK_LEGACY = "mturk", "MTurk-style parameters (legacy)"
+
+    slug = models.SlugField(max_length=80, unique=True)
+    title = models.CharField(max_length=200)
+    kind = models.CharField(max_length=20, choices=Kind.choices, default=Kind.CAPTION_RANKING)
+    status = models.CharField(max_length=20, choices=Status.choices, default=Status.DRAFT)
+    owner = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, related_name="studies")
+    instructions = models.TextField(blank=True)
+    consent_text = models.TextField(blank=True)
+
+    candidates_per_item = models.PositiveSmallIntegerField(default=6, validators=[MinValueValidator(2), MaxValueValidator(10)])
+    ratings_per_item = models.PositiveSmallIntegerField(default=3, validators=[MinValueValidator(1), MaxValueValidator(100)])
+    items_per_assignment = models.PositiveSmallIntegerField(default=5, validators=[MinValueValidator(1), MaxValueValidator(200)])
+    min_seconds = models.PositiveSmallIntegerField(default=20, help_text="Submissions sooner than this after the task was first served are rejected.")
+    require_full_playback = models.BooleanField(default=False, help_text="Every clip must have been played through once before Submit is accepted.")
+    assignment_timeout_minutes = models.PositiveIntegerField(default=60, help_text="Unfinished tasks return to the pool after this.")
+
+    # Qualification ("master"): pass the quiz built from gold items, or an approval record.
+    requires_qualification = models.BooleanField(default=False)
+    quiz_size = models.PositiveSmallIntegerField(default=3)
+    quiz_pass_fraction = models.FloatField(default=1.0, validators=[MinValueValidator(0.0), MaxValueValidator(1.0)])
+    qualify_min_approval_rate = models.FloatField(default=0.95, validators=[MinValueValidator(0.0), MaxValueValidator(1.0)])
+    qualify_min_approved_tasks = models.PositiveIntegerField(default=20)
+
+    attention_check_rate = models.FloatField(default=0.0, validators=[MinValueValidator(0.0), MaxValueValidator(1.0)], help_text="Share of tasks that are automatic attention checks.")
+    max_failed_checks = models.PositiveSmallIntegerField(default=2, help_text="Failing this many checks ends the assignment (Prolific's policy: 2).")
+
+    provider = models.CharField(max_length=20, choices=Provider.choices, default=Provider.INHOUSE)
+    invite_token = models.CharField(max_length=40, blank=True, help_text="In-house links must carry ?invite=<token> when set.")
+    completion_code = models.CharField(max_length=40, blank=True)
+    code_failed_attention = models.CharField(max_length=40, blank=True)
+    code_no_consent = models.CharField(max_length=40, blank=True)
+    completion_redirect = models.URLField(blank=True, help_text="e.g. https://app.prolific.com/submissions/complete?cc={code}")
+
+    seed = models.BigIntegerField(default=0, help_text="Seeds candidate orders and attention checks, for replication.")
+    created_at = models.DateTimeField(auto_now_add=True)
+    published_at = models.DateTimeField(null=True, blank=True)
+    closed_at = models.DateTimeField(null=True, blank=True)
+
+    class Meta:
+        ordering = ["-created_at"]
+        verbose_name_plural = "studies"
+
+    def __str__(self):
+        return self.title
+
+
+class Item(models.Model):
+    """What is judged: a motion (caption ranking) or a description (motion ranking)."""
+
+    class Check(models.TextChoices):
+        NONE = "", "Regular item"
+        OTHER_CLIP = "other_clip", "Caption from another clip"
+        LR_SWAP = "lr_swap", "Caption with left/right swapped"
+        FROZEN = "frozen", "Frozen clip"
+        REVERSED = "reversed", "Time-reversed clip"
+        MIRRORED = "mirrored", "Mirrored clip"
+
+    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="items")
+    external_id = models.CharField(max_length=100)
+    motion = models.ForeignKey(MotionClip, null=True, blank=True, on_delete=models.PROTECT, related_name="items")
+    text = models.TextField(blank=True)
+    # Gold items feed the qualification quiz; their ground truth must be ranked first.
+    is_gold = models.BooleanField(default=False)
+    # Attention checks are built from a regular item; the distractor must lose to the ground truth.
+    check_kind = models.CharField(max_length=20, choices=Check.choices, blank=True, default="")
+    check_source = models.ForeignKey("self", null=True, blank=True, on_delete=models.CASCADE, related_name="checks")
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["id"]
+        constraints = [models.UniqueConstraint(fields=["study", "external_id"], name="unique_item_per_study")]
+
+    def __str__(self):
+        return f"{self.study.slug}/{self.external_id}"
+
+
+class Candidate(models.Model):
+    """One system's output for one item: a caption or a motion."""
+
+    item = models.ForeignKey(Item, on_delete=models.CASCADE, related_name="candidates")
+    system = models.ForeignKey(System, on_delete=models.PROTECT, related_name="candidates")
+    text = models.TextField(blank=True)
+    motion = models.ForeignKey(MotionClip, null=True, blank=True, on_delete=models.PROTECT, related_name="candidates")
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["id"]
+        constraints = [models.UniqueConstraint(fields=["item", "system"], name="one_candidate_per_system")]
+
+    def __str__(self):
+        return f"{self.item} ← {self.system}"
