@@ -12,4 +12,5 @@ urlpatterns = [
     path("studies/", include("backend.studies.urls")),
     path("r/", include("backend.raters.urls")),
     path("results/", include("backend.results.urls")),
+    path("clips/", include("backend.studies.clip_urls")),
 ]
