@@ -10,6 +10,7 @@ urlpatterns = [
     path("accounts/login/", auth_views.LoginView.as_view(), name="login"),
     path("accounts/logout/", auth_views.LogoutView.as_view(), name="logout"),
     path("studies/", include("backend.studies.urls")),
+    path("studies/<slug:slug>/work/", include("backend.raters.review_urls")),
     path("r/", include("backend.raters.urls")),
     path("results/", include("backend.results.urls")),
     path("clips/", include("backend.studies.clip_urls")),
