@@ -1,0 +1,119 @@
+"""Clip URLs: the `.mclip` bytes the player downloads, the pre-rendered video, a player page, and
+preview progress. URLs carry only the clip's public uid, never the system or the file name."""
+import hashlib
+
+import numpy as np
+from django.contrib.admin.views.decorators import staff_member_required
+from django.core.files.base import ContentFile
+from django.core.files.storage import default_storage
+from django.http import FileResponse, Http404, HttpResponse, HttpResponseNotModified, JsonResponse
+from django.shortcuts import get_object_or_404
+from django.template import engines
+from django.urls import reverse
+from django.views.decorators.http import require_http_methods, require_POST
+
+from backend.studies import previews
+from backend.studies.models import MotionClip
+from worker.motion import clip_format
+
+IMMUTABLE = "public, max-age=31536000, immutable"
+
+
+def mclip_name(clip) -> str:
+    return f"mclip/v{clip_format.VERSION}/{clip.uid}.mclip"
+
+
+def clip_bytes(clip) -> bytes:
+    """The clip's `.mclip` bytes, encoded once from its joints and then kept in media storage.
+
+    Raises ClipFormatError (with a readable message) when the stored joints cannot be played."""
+    name = mclip_name(clip)
+    if default_storage.exists(name):
+        with default_storage.open(name, "rb") as f:
+            return f.read()
+    with clip.joints.open("rb") as f:
+        try:
+            joints = np.load(f, allow_pickle=False)
+        except ValueError as exc:
+            raise clip_format.ClipFormatError(f"the stored joints are not a readable .npy array ({exc})") from exc
+    data = clip_format.encode(joints, clip.skeleton, clip.fps)
+    if not default_storage.exists(name):  # two requests may race here; both wrote the same bytes
+        default_storage.save(name, ContentFile(data))
+    return data
+
+
+def player_attrs(clip, label: str | None = None) -> dict:
+    """The data attributes of a `.motion-player` element for `clip` (see the README's markup contract)."""
+    attrs = {
+        "data-clip-url": reverse("clips:clip", args=[clip.uid]),
+        "data-skeleton": clip.skeleton,
+        "data-fps": f"{clip.fps:g}",
+        "data-fallback-video": reverse("clips:video", args=[clip.uid]),
+    }
+    if label is not None:
+        attrs["data-label"] = str(label)
+    return attrs
+
+
+def _etag(data: bytes) -> str:
+    return '"' + hashlib.sha256(data).hexdigest()[:32] + '"'
+
+
+@require_http_methods(["GET", "HEAD"])
+def clip_data(request, uid):
+    clip = get_object_or_404(MotionClip, uid=uid)
+    try:
+        data = clip_bytes(clip)
+    except clip_format.ClipFormatError as exc:
+        return HttpResponse(f"This clip cannot be played: {exc}.", status=422, content_type="text/plain; charset=utf-8")
+    etag = _etag(data)
+    if etag in [t.strip() for t in request.headers.get("If-None-Match", "").split(",")]:
+        response = HttpResponseNotModified()
+    else:
+        response = HttpResponse(data, content_type=clip_format.MEDIA_TYPE)
+    response["ETag"] = etag
+    response["Cache-Control"] = IMMUTABLE
+    return response
+
+
+@require_http_methods(["GET", "HEAD"])
+def clip_video(request, uid):
+    clip = get_object_or_404(MotionClip, uid=uid)
+    name = previews.preview_name(clip, "mp4")
+    if not default_storage.exists(name):
+        raise Http404("No preview video has been rendered for this clip.")
+    response = FileResponse(default_storage.open(name, "rb"), content_type="video/mp4")
+    response["Cache-Control"] = "public, max-age=3600"  # a re-render may replace it
+    return response
+
+
+_PAGE = engines["django"].from_string("""{% extends "base.html" %}{% load static %}
+{% block title %}Clip {{ clip.uid }} · MotionEval{% endblock %}
+{% block head %}<link rel="stylesheet" href="{% static 'frontend/rater.css' %}">{% endblock %}
+{% block content %}
+<h1>Clip preview</h1>
+<p>{{ clip.n_frames }} frames at {{ clip.fps|floatformat:"-1" }} fps ({{ clip.get_skeleton_display }}).</p>
+<div class="motion-player"{% for k, v in attrs.items %} {{ k }}="{{ v }}"{% endfor %}></div>
+{% endblock %}
+{% block scripts %}<script type="module" src="{% static 'frontend/rater.js' %}"></script>{% endblock %}
+""")
+
+
+@require_http_methods(["GET", "HEAD"])
+def clip_page(request, uid):
+    """A page with one player, for researchers checking a clip and for the browser tests."""
+    clip = get_object_or_404(MotionClip, uid=uid)
+    return HttpResponse(_PAGE.render({"clip": clip, "attrs": player_attrs(clip)}, request))
+
+
+def preview_status(request, uid):
+    clip = get_object_or_404(MotionClip, uid=uid)
+    return JsonResponse(previews.preview_status(clip))
+
+
+@require_POST
+@staff_member_required
+def preview_request(request, uid):
+    clip = get_object_or_404(MotionClip, uid=uid)
+    result = previews.request_preview(clip)
+    return JsonResponse({"task_id": result.id, "status_url": reverse("clips:preview", args=[clip.uid])}, status=202)
