@@ -1,0 +1,55 @@
+"""The README's run command, for real: scripts/run.sh brings up Redis, both Celery workers and gunicorn,
+seeds the example study, and a rater can open it."""
+import os
+import signal
+import subprocess
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from tests.integration.conftest import _free_port
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _get(url: str) -> tuple[int, str]:
+    try:
+        with urllib.request.urlopen(url, timeout=5) as r:
+            return r.status, r.read().decode()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read().decode()
+
+
+def test_run_script_serves_seeded_study(tmp_path, redis_url):
+    port = _free_port()
+    env = {**os.environ, "MOTIONEVAL_VAR": str(tmp_path), "REDIS_URL": redis_url, "PORT": str(port)}
+    env.pop("DATABASE_URL", None)
+    log = open(tmp_path / "run.log", "w")
+    proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    try:
+        deadline = time.time() + 240
+        status = None
+        while time.time() < deadline and proc.poll() is None:
+            try:
+                status, body = _get(f"http://127.0.0.1:{port}/r/demo-captions/")
+                break
+            except OSError:
+                time.sleep(1)
+        assert status == 200, (tmp_path / "run.log").read_text()[-3000:]
+        assert "MOST to the LEAST" in body or "consent" in body.lower()
+        login_status, _ = _get(f"http://127.0.0.1:{port}/accounts/login/")
+        assert login_status == 200
+        output = (tmp_path / "run.log").read_text()
+        assert "Researcher login: researcher /" in output
+        assert "models@" in output and "web@" in output  # both Celery workers started
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+        log.close()
