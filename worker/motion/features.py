@@ -22,6 +22,8 @@ millimetres for KIT-ML, whose official features are in mm).
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
@@ -115,7 +117,7 @@ def inverse_kinematics(joints, skeleton: Skeleton = HUMANML3D, smooth_forward: b
     quats[:, 0] = root_quat
     for chain in skeleton.kinematic_chain:
         r = root_quat
-        for a, b in zip(chain[:-1], chain[1:]):
+        for a, b in itertools.pairwise(chain):
             u = np.broadcast_to(skeleton.raw_offsets[b], (t, 3))
             v = _normalize(p[:, b] - p[:, a])
             rot = qbetween(u, v)
@@ -170,7 +172,7 @@ def joints_to_features(joints, skeleton: Skeleton = HUMANML3D, feet_threshold: f
     """Official ``process_file``: joints (T,J,3) -> features (T-1, 263 | 251) float32."""
     skeleton = get_skeleton(skeleton)
     pos = _canonical(_joints_array(joints, skeleton, min_frames=2), skeleton)
-    t, j = pos.shape[:2]
+    t, _j = pos.shape[:2]
     feet_l, feet_r = foot_contacts(pos, skeleton, feet_threshold)
 
     quats = qfix(inverse_kinematics(pos, skeleton, smooth_forward=True))
@@ -261,7 +263,7 @@ def mirror_features(features, skeleton: Skeleton = HUMANML3D) -> np.ndarray:
     a = np.asarray(features)
     dtype = a.dtype if a.dtype.kind == "f" else np.float64
     f = _features_array(a, skeleton)
-    t, j = len(f), skeleton.n_joints
+    t, _j = len(f), skeleton.n_joints
     m = skeleton.mirror
     s = feature_slices(skeleton)
     out = f.copy()
