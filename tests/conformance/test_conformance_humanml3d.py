@@ -1,0 +1,75 @@
+"""Conformance against real HumanML3D files in ../shared/reference/humanml3d (see its README).
+
+Skipped with a reason where the folder is absent; MOTIONEVAL_REFERENCE overrides its location."""
+import numpy as np
+import pytest
+
+from worker.motion.conformance import CLIP, humanml3d_dir
+from worker.motion.features import (
+    feature_slices,
+    features_to_joints,
+    joints_to_features,
+    mirror_features,
+    mirror_joints,
+)
+from worker.motion.skeleton import HUMANML3D
+
+pytestmark = pytest.mark.conformance
+
+REF = humanml3d_dir()
+if not (REF / f"new_joints__{CLIP}.npy").is_file():
+    pytest.skip(f"HumanML3D reference files not found in {REF} (set MOTIONEVAL_REFERENCE to the folder that "
+                f"holds humanml3d/)", allow_module_level=True)
+
+
+def _load(name):
+    return np.load(REF / name, allow_pickle=False)
+
+
+@pytest.fixture(scope="module")
+def ref():
+    return {
+        "joints": _load(f"new_joints__{CLIP}.npy"),
+        "vecs": _load(f"new_joint_vecs__{CLIP}.npy"),
+        "official": _load(f"process_file__new_joints__{CLIP}.npy"),
+        "mean": _load("Mean.npy"),
+        "std": _load("Std.npy"),
+    }
+
+
+def test_features_to_joints_reproduces_new_joints(ref):
+    out = features_to_joints(ref["vecs"])
+    assert out.shape == ref["joints"].shape == (170, 22, 3)
+    assert np.abs(out - ref["joints"]).max() < 1e-5
+
+
+@pytest.mark.parametrize("block", list(feature_slices(HUMANML3D)))
+def test_joints_to_features_matches_process_file(ref, block):
+    mine = joints_to_features(ref["joints"])
+    assert mine.shape == ref["official"].shape == (169, 263)
+    sl = feature_slices(HUMANML3D)[block]
+    err = np.abs(mine[:, sl] - ref["official"][:, sl]).max()
+    assert err < 1e-4, f"{block}: max abs error {err:.3g}"
+
+
+def test_contacts_match_original_features(ref):
+    # contacts are exactly those of the original features (README: 'contacts not at all' differ)
+    mine = joints_to_features(ref["joints"])
+    np.testing.assert_array_equal(mine[:, 259:], ref["vecs"][:-1, 259:])
+
+
+def test_mirror_of_real_clip(ref):
+    m = mirror_features(ref["vecs"])
+    np.testing.assert_array_equal(mirror_features(m), ref["vecs"])
+    np.testing.assert_allclose(features_to_joints(m), mirror_joints(ref["joints"]), atol=1e-5)
+
+
+def test_std_blocks_and_checkpoint_std(ref):
+    from worker.motion.dataset import checkpoint_std
+    std = ref["std"]
+    for sl in feature_slices(HUMANML3D).values():
+        assert np.ptp(std[sl]) == 0  # Std.npy is averaged per block
+    meta = checkpoint_std(std)
+    np.testing.assert_allclose(meta[0], 0.00256511, rtol=1e-5)
+    np.testing.assert_allclose(meta[259:], 0.0711865, rtol=1e-5)
+    np.testing.assert_array_equal(meta[4:259], std[4:259])
