@@ -4,5 +4,14 @@ from backend.studies import views
 
 app_name = "studies"
 urlpatterns = [
-    path("", views.home, name="list"),
+    path("", views.study_list, name="list"),
+    path("new/", views.study_create, name="create"),
+    path("<slug:slug>/", views.study_detail, name="detail"),
+    path("<slug:slug>/edit/", views.study_edit, name="edit"),
+    path("<slug:slug>/publish/", views.study_publish, name="publish"),
+    path("<slug:slug>/close/", views.study_close, name="close"),
+    path("<slug:slug>/import/", views.study_import, name="import"),
+    path("<slug:slug>/import/confirm/", views.study_import_confirm, name="import_confirm"),
+    path("<slug:slug>/progress/", views.study_progress_page, name="progress"),
+    path("<slug:slug>/progress.json", views.study_progress_json, name="progress_json"),
 ]

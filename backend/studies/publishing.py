@@ -1,0 +1,114 @@
+"""Study life cycle: draft → generating → ready → live → closed.
+
+Publishing checks the study's structure here, then asks the rater engine to prepare the launch (it builds
+the attention checks and says what else is missing); any problem refuses the publish and changes nothing.
+"""
+from django.db import transaction
+from django.db.models import Count, Q
+from django.utils import timezone
+
+from backend.studies.models import Item, Study, System
+
+ENGINE_MISSING = "rater engine not installed: backend.raters.engine.prepare_launch is needed to publish"
+MAX_LISTED = 10  # per kind of problem; the rest are counted
+
+
+def _listed(prefix: str, names: list[str]) -> str:
+    shown = ", ".join(names[:MAX_LISTED])
+    more = f" and {len(names) - MAX_LISTED} more" if len(names) > MAX_LISTED else ""
+    return f"{prefix}: {shown}{more}"
+
+
+def structure_problems(study: Study) -> list[str]:
+    """What stops a study from going live, in words a researcher can act on."""
+    problems = []
+    if study.status not in (Study.Status.DRAFT, Study.Status.READY):
+        return [f"the study is {study.get_status_display().lower()}; only draft or ready studies can be published"]
+    items = Item.objects.filter(study=study, check_kind="").annotate(
+        n_cand=Count("candidates"),
+        n_text=Count("candidates", filter=~Q(candidates__text="")),
+        n_motion=Count("candidates", filter=Q(candidates__motion__isnull=False)),
+        n_gt=Count("candidates", filter=Q(candidates__system__kind=System.Kind.GROUND_TRUTH)),
+    ).order_by("external_id")
+    items = list(items)
+    if not items:
+        return ["the study has no items yet: import motions or descriptions first"]
+    n = study.candidates_per_item
+    fewer = [f"{i.external_id} ({i.n_cand})" for i in items if i.n_cand < n]
+    more = [f"{i.external_id} ({i.n_cand})" for i in items if i.n_cand > n]
+    if fewer:
+        problems.append(_listed(f"{len(fewer)} item(s) have fewer than {n} candidates", fewer))
+    if more:
+        problems.append(_listed(f"{len(more)} item(s) have more than the {n} candidates shown per item", more))
+    if study.kind == Study.Kind.CAPTION_RANKING:
+        no_motion = [i.external_id for i in items if not i.motion_id]
+        if no_motion:
+            problems.append(_listed(f"{len(no_motion)} item(s) have no motion to show", no_motion))
+        no_text = [i.external_id for i in items if i.n_text < i.n_cand]
+        if no_text:
+            problems.append(_listed(f"{len(no_text)} item(s) have candidates without a caption", no_text))
+    else:
+        no_text = [i.external_id for i in items if not i.text.strip()]
+        if no_text:
+            problems.append(_listed(f"{len(no_text)} item(s) have no description", no_text))
+        no_motion = [i.external_id for i in items if i.n_motion < i.n_cand]
+        if no_motion:
+            problems.append(_listed(f"{len(no_motion)} item(s) have candidates without a motion", no_motion))
+    two_gt = [i.external_id for i in items if i.n_gt > 1]
+    if two_gt:
+        problems.append(_listed(f"{len(two_gt)} item(s) have more than one ground-truth candidate", two_gt))
+    if study.ratings_per_item < 1:
+        problems.append("ratings per item must be at least 1")
+    if study.provider == Study.Provider.PROLIFIC and not study.completion_code:
+        problems.append("Prolific studies need a completion code for completed work (edit the study)")
+    return problems
+
+
+def _prepare_launch():
+    """The rater engine's hook, or None while that app does not provide it."""
+    try:
+        from backend.raters.engine import prepare_launch
+    except ImportError as exc:
+        if exc.name == "backend.raters.engine":
+            return None
+        raise
+    return prepare_launch
+
+
+class _Refused(Exception):
+    def __init__(self, problems):
+        self.problems = problems
+
+
+def publish(study: Study) -> list[str]:
+    """Make the study live. Returns the problems that refused it (empty: it is live now)."""
+    try:
+        with transaction.atomic():
+            study = Study.objects.select_for_update().get(pk=study.pk)
+            problems = structure_problems(study)
+            if problems:
+                raise _Refused(problems)
+            prepare_launch = _prepare_launch()
+            if prepare_launch is None:
+                raise _Refused([ENGINE_MISSING])
+            problems = list(prepare_launch(study))
+            if problems:
+                raise _Refused(problems)  # rolls back whatever prepare_launch built
+            study.status = Study.Status.LIVE
+            study.published_at = timezone.now()
+            study.save(update_fields=["status", "published_at"])
+    except _Refused as refused:
+        return refused.problems
+    return []
+
+
+def close(study: Study) -> list[str]:
+    """Stop recruiting: raters get no new tasks. Returns problems (empty: closed)."""
+    with transaction.atomic():
+        study = Study.objects.select_for_update().get(pk=study.pk)
+        if study.status != Study.Status.LIVE:
+            return [f"only a live study can be closed; this one is {study.get_status_display().lower()}"]
+        study.status = Study.Status.CLOSED
+        study.closed_at = timezone.now()
+        study.save(update_fields=["status", "closed_at"])
+    return []
