@@ -1,0 +1,397 @@
+// A playback controller drives one `.motion-player` or a synchronised `.motion-grid` of them: one
+// clock, one camera orbit (ViewState), one control bar, keyboard shortcuts, and the page recorder.
+import { decodeClip, ClipError } from "./clipformat.js";
+import { Clock, SPEEDS } from "./clock.js";
+import { pageRecorder } from "./events.js";
+import { SkeletonView, ViewState, webglAvailable, clipBounds, frameHalfFor, defaultAzimuth } from "./view.js";
+
+const controllers = [];
+const players = []; // window.__motionPlayers: one entry per clip element
+let loopRunning = false;
+
+function el(tag, props = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(props)) {
+    if (k === "class") e.className = v;
+    else if (k === "text") e.textContent = v;
+    else e.setAttribute(k, v);
+  }
+  e.append(...children);
+  return e;
+}
+
+export function prefersReducedMotion() {
+  return !!window.matchMedia?.("(prefers-reduced-motion: reduce)").matches;
+}
+
+async function fetchClip(url) {
+  if (!url) throw new ClipError("the player has no data-clip-url");
+  let response;
+  try {
+    response = await fetch(url);
+  } catch (e) {
+    throw new ClipError(`the clip could not be downloaded (${e.message})`);
+  }
+  if (!response.ok) {
+    const type = response.headers.get("Content-Type") || "";
+    let detail = "";
+    if (type.startsWith("text/plain")) detail = (await response.text()).slice(0, 300);
+    throw new ClipError(`the server answered ${response.status}${detail ? `: ${detail}` : ""}`);
+  }
+  return decodeClip(await response.arrayBuffer());
+}
+
+function startLoop() {
+  if (loopRunning) return;
+  loopRunning = true;
+  const step = (now) => {
+    for (const c of controllers) c.tick(now);
+    requestAnimationFrame(step);
+  };
+  requestAnimationFrame(step);
+}
+
+class Slot {
+  // One clip element inside a controller.
+  constructor(controller, element, key) {
+    this.controller = controller;
+    this.element = element;
+    this.key = key;
+    this.clip = null;
+    this.view = null;
+    this.error = null;
+    this.fallback = false;
+    element.classList.add("mp-player", "mp-loading");
+    this.stage = el("div", { class: "mp-stage" });
+    element.prepend(this.stage);
+    if (element.dataset.label !== undefined && controller.isGrid) {
+      this.stage.append(el("span", { class: "mp-label", "aria-hidden": "true", text: element.dataset.label }));
+      element.setAttribute("aria-label", `Motion ${element.dataset.label}`);
+    }
+  }
+
+  showError(message) {
+    this.error = message;
+    this.element.classList.remove("mp-loading");
+    this.element.classList.add("mp-has-error");
+    this.stage.append(el("div", { class: "mp-error", role: "alert", text: `This motion cannot be played: ${message}.` }));
+  }
+
+  showFallback() {
+    this.fallback = true;
+    this.element.classList.remove("mp-loading");
+    this.element.classList.add("mp-fallback");
+    const url = this.element.dataset.fallbackVideo;
+    const note = el("div", { class: "mp-note", role: "status" });
+    this.stage.append(note);
+    if (!url) {
+      note.textContent = "3D playback needs WebGL, which this browser does not provide, and no pre-rendered video is available.";
+      return;
+    }
+    note.textContent = "3D playback needs WebGL, which this browser does not provide: showing a pre-rendered video instead.";
+    const video = el("video", { class: "mp-video", src: url, controls: "", muted: "", playsinline: "", preload: "auto" });
+    video.muted = true;
+    video.loop = false; // loop by hand, so reaching the end is seen
+    this.video = video;
+    const fps = Number(this.element.dataset.fps) || 20;
+    const rec = this.controller.recorder;
+    let last = -1;
+    video.addEventListener("loadedmetadata", () => {
+      this.nFrames = Math.max(1, Math.round(video.duration * fps));
+      rec.register(this.key, this.nFrames);
+      if (!prefersReducedMotion()) video.play().catch(() => {});
+    });
+    video.addEventListener("timeupdate", () => {
+      if (!this.nFrames || video.paused) return;
+      const f = Math.min(this.nFrames - 1, Math.floor(video.currentTime * fps));
+      if (f > last) rec.markPlayed(this.key, last, f, this.nFrames, last < 0 ? 0 : null);
+      last = f;
+    });
+    video.addEventListener("ended", () => {
+      if (this.nFrames) rec.markPlayed(this.key, last, this.nFrames - 1, this.nFrames);
+      last = -1;
+      if (this.controller.loop) video.play().catch(() => {});
+    });
+    for (const type of ["play", "pause"]) video.addEventListener(type, () => rec.record(type, this.key, Math.floor(video.currentTime * fps)));
+    video.addEventListener("error", () => {
+      video.remove();
+      note.textContent = "3D playback needs WebGL, which this browser does not provide, and the pre-rendered video could not be loaded.";
+    });
+    this.stage.append(video);
+  }
+
+  state() {
+    const c = this.controller;
+    return {
+      key: this.key,
+      ready: !!this.view,
+      error: this.error,
+      fallback: this.fallback,
+      frame: this.view ? this.view.frame : -1,
+      nFrames: this.clip ? this.clip.nFrames : 0,
+      fps: this.clip ? this.clip.fps : null,
+      playing: c.clock ? c.clock.playing : false,
+      speed: c.clock ? c.clock.speed : 1,
+      loop: c.loop,
+      renders: c.renders,
+      ticks: c.ticks,
+    };
+  }
+}
+
+export class Controller {
+  constructor(root, playerElements, { grid = false } = {}) {
+    this.root = root;
+    this.isGrid = grid;
+    this.recorder = pageRecorder();
+    this.viewState = new ViewState();
+    this.viewState.listeners.add(() => (this.dirty = true));
+    this.loop = true;
+    this.renders = 0;
+    this.ticks = 0;
+    this.clock = null;
+    this.slots = playerElements.map((e, i) => new Slot(this, e, grid ? (e.dataset.label ?? String(i)) : (e.dataset.label ?? "main")));
+    for (const s of this.slots) {
+      const entry = { element: s.element, get state() { return s.state(); } };
+      Object.defineProperties(entry, Object.getOwnPropertyDescriptors({
+        get frame() { return s.state().frame; },
+        get playing() { return s.state().playing; },
+        get speed() { return s.state().speed; },
+      }));
+      entry.jointOnPage = (j) => s.view?.jointOnPage(j);
+      entry.displayedJoint = (j) => s.view?.displayedJoint(j).toArray();
+      entry.controller = this;
+      players.push(entry);
+    }
+    root.classList.add(grid ? "mp-grid" : "mp-single");
+    if (!root.hasAttribute("tabindex")) root.tabIndex = 0;
+    root.addEventListener("keydown", (e) => this.onKey(e));
+    controllers.push(this);
+    this.ready = this.load();
+  }
+
+  async load() {
+    if (!webglAvailable()) {
+      for (const s of this.slots) s.showFallback();
+      return;
+    }
+    const loaded = await Promise.all(this.slots.map(async (s) => {
+      try {
+        s.clip = await fetchClip(s.element.dataset.clipUrl);
+      } catch (e) {
+        s.showError(e instanceof ClipError ? e.message : `unexpected error (${e.message})`);
+      }
+      return s;
+    }));
+    const ok = loaded.filter((s) => s.clip);
+    if (!ok.length) return;
+    // a grid frames every view at the same scale, so sizes compare
+    this.viewState.defaultAzimuth = defaultAzimuth(ok[0].clip);
+    this.viewState.reset();
+    const halves = ok.map((s) => frameHalfFor(clipBounds(s.clip)));
+    const half = [0, 1, 2].map((a) => Math.max(...halves.map((h) => h[a])));
+    for (const s of ok) {
+      try {
+        s.view = new SkeletonView(s.stage, s.clip, this.viewState, { frameHalf: this.isGrid ? half : null });
+      } catch (e) {
+        s.clip = null;
+        s.showFallback();
+        continue;
+      }
+      s.element.classList.remove("mp-loading");
+      this.recorder.register(s.key, s.clip.nFrames);
+      this.attachOrbit(s.view.canvas);
+    }
+    const live = this.slots.filter((s) => s.view);
+    if (!live.length) return;
+    const nFrames = Math.max(...live.map((s) => s.clip.nFrames));
+    const fps = live[0].clip.fps;
+    const now = performance.now();
+    this.clock = new Clock({ fps, nFrames, loop: this.loop, now });
+    this.buildControls(nFrames, fps);
+    new ResizeObserver(() => {
+      for (const s of live) s.view.resize();
+      this.dirty = true;
+    }).observe(this.root);
+    if (!prefersReducedMotion()) this.play(now);
+    this.dirty = true;
+    startLoop();
+  }
+
+  buildControls(nFrames, fps) {
+    const b = (cls, text, label) => el("button", { type: "button", class: cls, "aria-label": label, title: label, text });
+    this.playBtn = b("mp-play", "▶", "Play (Space)");
+    this.scrub = el("input", { type: "range", class: "mp-scrub", min: "0", max: String(nFrames - 1), step: "1", value: "0", "aria-label": "Frame" });
+    this.timeLabel = el("span", { class: "mp-time", "aria-live": "off" });
+    this.speedBtns = SPEEDS.map((s, i) => {
+      const btn = b("mp-speed", `${s}×`, `Speed ${s}× (${i + 1})`);
+      btn.dataset.speed = String(s);
+      btn.addEventListener("click", () => this.setSpeed(s));
+      return btn;
+    });
+    this.loopBtn = b("mp-loop", "Loop", "Loop (L)");
+    this.followBtn = b("mp-follow", "Follow", "Camera follows the root");
+    this.traceBtn = b("mp-trace", "Trace", "Show the root trajectory");
+    const reset = b("mp-reset", "Reset view", "Reset view (R)");
+    this.controls = el("div", { class: "mp-controls", role: "group", "aria-label": "Playback" },
+      this.playBtn, this.scrub, this.timeLabel, el("span", { class: "mp-speeds" }, ...this.speedBtns),
+      this.loopBtn, this.followBtn, this.traceBtn, reset);
+    this.root.append(this.controls);
+    this.playBtn.addEventListener("click", () => this.toggle());
+    this.scrub.addEventListener("input", () => this.seek(Number(this.scrub.value), false));
+    this.scrub.addEventListener("change", () => this.recorder.record("scrub", this.clipKey(), Number(this.scrub.value)));
+    this.loopBtn.addEventListener("click", () => this.setLoop(!this.loop));
+    this.followBtn.addEventListener("click", () => this.viewState.set({ follow: !this.viewState.follow }));
+    this.traceBtn.addEventListener("click", () => this.viewState.set({ trace: !this.viewState.trace }));
+    reset.addEventListener("click", () => this.viewState.reset());
+    this.fps = fps;
+    this.nFrames = nFrames;
+    this.syncControls(0);
+  }
+
+  clipKey() {
+    return this.isGrid ? null : this.slots[0].key; // null: the whole grid
+  }
+
+  syncControls(frame) {
+    if (!this.controls) return;
+    const playing = this.clock.playing;
+    this.playBtn.textContent = playing ? "❚❚" : "▶";
+    this.playBtn.setAttribute("aria-label", playing ? "Pause (Space)" : "Play (Space)");
+    this.scrub.value = String(frame);
+    this.timeLabel.textContent = `frame ${frame + 1} / ${this.nFrames} · ${(frame / this.fps).toFixed(2)} s`;
+    for (const btn of this.speedBtns) btn.setAttribute("aria-pressed", String(Number(btn.dataset.speed) === this.clock.speed));
+    this.loopBtn.setAttribute("aria-pressed", String(this.loop));
+    this.followBtn.setAttribute("aria-pressed", String(this.viewState.follow));
+    this.traceBtn.setAttribute("aria-pressed", String(this.viewState.trace));
+  }
+
+  // --- actions (also used by the keyboard) -------------------------------------------------------
+  play(now = performance.now()) {
+    if (!this.clock || this.clock.playing) return;
+    this.clock.play(now);
+    const f = this.clock.frame(now);
+    for (const s of this.live()) this.recorder.markPlayed(s.key, f, f, this.clock.nFrames, f);
+    this.recorder.record("play", this.clipKey(), f);
+    this.dirty = true;
+  }
+  pause(now = performance.now()) {
+    if (!this.clock?.playing) return;
+    this.tick(now); // count the frames up to now before stopping
+    this.clock.pause(now);
+    this.recorder.record("pause", this.clipKey(), this.clock.frame(now));
+    this.dirty = true;
+  }
+  toggle() {
+    this.clock?.playing ? this.pause() : this.play();
+  }
+  seek(frame, log = true) {
+    if (!this.clock) return;
+    this.clock.seek(frame, performance.now());
+    if (log) this.recorder.record("scrub", this.clipKey(), this.clock.frame(performance.now()));
+    this.dirty = true;
+  }
+  step(delta) {
+    if (!this.clock) return;
+    this.pause();
+    this.clock.step(delta, performance.now());
+    this.recorder.record("scrub", this.clipKey(), this.clock.frame(performance.now()));
+    this.dirty = true;
+  }
+  setSpeed(speed) {
+    if (!this.clock) return;
+    this.clock.setSpeed(speed, performance.now());
+    this.recorder.record("speed", this.clipKey(), speed);
+    this.dirty = true;
+  }
+  setLoop(loop) {
+    this.loop = loop;
+    this.clock?.setLoop(loop, performance.now());
+    this.recorder.record("loop", this.clipKey(), loop ? 1 : 0);
+    this.dirty = true;
+  }
+
+  live() {
+    return this.slots.filter((s) => s.view);
+  }
+
+  tick(now) {
+    if (!this.clock) return;
+    this.ticks++;
+    const wasPlaying = this.clock.playing;
+    const { frame, from, to, ended } = this.clock.tick(now);
+    if (wasPlaying && to > from) for (const s of this.live()) this.recorder.markPlayed(s.key, from, to, this.clock.nFrames);
+    if (ended) this.recorder.record("pause", this.clipKey(), frame);
+    let changed = this.dirty;
+    for (const s of this.live()) changed = s.view.showFrame(Math.min(frame, s.clip.nFrames - 1)) || changed;
+    if (changed || (this.viewState.follow && wasPlaying)) {
+      for (const s of this.live()) s.view.render();
+      this.renders++;
+      this.syncControls(frame);
+    }
+    this.dirty = false;
+  }
+
+  attachOrbit(canvas) {
+    let drag = null;
+    canvas.addEventListener("pointerdown", (e) => {
+      drag = { x: e.clientX, y: e.clientY, az: this.viewState.azimuth, el: this.viewState.elevation };
+      canvas.setPointerCapture(e.pointerId);
+    });
+    canvas.addEventListener("pointermove", (e) => {
+      if (!drag) return;
+      this.viewState.set({ azimuth: drag.az - (e.clientX - drag.x) * 0.01, elevation: drag.el + (e.clientY - drag.y) * 0.01 });
+    });
+    const end = () => (drag = null);
+    canvas.addEventListener("pointerup", end);
+    canvas.addEventListener("pointercancel", end);
+    canvas.addEventListener("wheel", (e) => {
+      e.preventDefault();
+      this.viewState.set({ zoom: this.viewState.zoom * Math.exp(e.deltaY * 0.001) });
+    }, { passive: false });
+  }
+
+  onKey(e) {
+    if (e.defaultPrevented || e.ctrlKey || e.metaKey || e.altKey || !this.clock) return;
+    const t = e.target;
+    if (t.closest?.("input, textarea, select, [data-ranking-form]") && t !== this.scrub) return;
+    const keys = {
+      " ": () => this.toggle(),
+      ArrowLeft: () => this.step(-1),
+      ArrowRight: () => this.step(1),
+      l: () => this.setLoop(!this.loop),
+      r: () => this.viewState.reset(),
+      1: () => this.setSpeed(SPEEDS[0]),
+      2: () => this.setSpeed(SPEEDS[1]),
+      3: () => this.setSpeed(SPEEDS[2]),
+    };
+    const action = keys[e.key.length === 1 ? e.key.toLowerCase() : e.key];
+    if (!action) return;
+    if (t.tagName === "BUTTON" && (e.key === " " || e.key === "Enter")) return; // the button's own click
+    e.preventDefault();
+    action();
+  }
+}
+
+/** Keyboard shortcuts anywhere on a page with a single player or grid (not while typing). */
+export function installPageShortcuts() {
+  document.addEventListener("keydown", (e) => {
+    if (controllers.length !== 1 || e.defaultPrevented) return;
+    const c = controllers[0];
+    if (c.root.contains(e.target)) return; // handled there
+    if (e.target.closest?.("input, textarea, select, button, a, [data-ranking-form], [contenteditable]")) return;
+    c.onKey(e);
+  });
+}
+
+export function mountPlayers(root = document) {
+  const made = [];
+  for (const grid of root.querySelectorAll(".motion-grid:not(.mp-grid)")) {
+    made.push(new Controller(grid, [...grid.querySelectorAll(".motion-player")], { grid: true }));
+  }
+  for (const p of root.querySelectorAll(".motion-player:not(.mp-player)")) {
+    if (!p.closest(".motion-grid")) made.push(new Controller(p, [p]));
+  }
+  window.__motionPlayers = players;
+  return made;
+}

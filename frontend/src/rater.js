@@ -1,0 +1,32 @@
+// Entry point for rater and researcher pages: mounts every `.motion-player`, `.motion-grid` and
+// `[data-ranking-form]` on the page (markup contract in the README's playback section).
+import css from "./player.css?inline";
+import { mountPlayers, installPageShortcuts } from "./controller.js";
+import { RankingWidget } from "./ranking.js";
+import { pageRecorder } from "./events.js";
+
+function injectStyle() {
+  if (document.getElementById("motioneval-player-css")) return;
+  const style = document.createElement("style");
+  style.id = "motioneval-player-css";
+  style.textContent = css;
+  document.head.append(style);
+}
+
+export function mountAll(root = document) {
+  injectStyle();
+  const controllers = mountPlayers(root);
+  const forms = [...root.querySelectorAll("form[data-ranking-form]:not([data-ranking-ready])")].map((form) => {
+    form.dataset.rankingReady = "";
+    return new RankingWidget(form);
+  });
+  return { controllers, forms };
+}
+
+window.MotionEval = { mountAll, recorder: pageRecorder };
+if (document.readyState === "loading") {
+  document.addEventListener("DOMContentLoaded", () => mountAll());
+} else {
+  mountAll();
+}
+installPageShortcuts();

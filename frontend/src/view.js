@@ -1,0 +1,281 @@
+// One skeleton drawn with three.js: bones as cylinders capped by joint spheres (so they read as
+// capsules), left/right/centre colours, a ground grid with a soft shadow, an optional root trace.
+// The view knows nothing about time: the controller tells it which frame to show.
+import * as THREE from "three";
+import data from "./generated/skeletons.json";
+
+export const STYLE = data.style;
+export const SKELETONS = data.skeletons;
+const DEG = Math.PI / 180;
+
+export function webglAvailable() {
+  try {
+    const c = document.createElement("canvas");
+    return !!(window.WebGL2RenderingContext && c.getContext("webgl2"));
+  } catch {
+    return false;
+  }
+}
+
+/** Bones for a clip: the skeleton's table, or (custom skeletons) none, only joints. */
+export function bonesFor(skeleton, nJoints) {
+  const table = SKELETONS[skeleton];
+  if (!table || table.n_joints !== nJoints) return [];
+  return table.bones;
+}
+
+export function sidesFor(skeleton, nJoints) {
+  const table = SKELETONS[skeleton];
+  if (!table || table.n_joints !== nJoints) return new Array(nJoints).fill("centre");
+  return table.joint_sides;
+}
+
+/** Bounding box of every frame: {min, max, floor} in metres. */
+export function clipBounds(clip) {
+  const min = [Infinity, Infinity, Infinity];
+  const max = [-Infinity, -Infinity, -Infinity];
+  const p = clip.positions;
+  for (let i = 0; i < p.length; i += 3) {
+    for (let a = 0; a < 3; a++) {
+      if (p[i + a] < min[a]) min[a] = p[i + a];
+      if (p[i + a] > max[a]) max[a] = p[i + a];
+    }
+  }
+  return { min, max };
+}
+
+/** Half extents of the box to frame: the clip's bounds, padded so a figure standing still is not
+ * framed too tightly. */
+export function frameHalfFor(bounds) {
+  return bounds.max.map((v, a) => Math.max(0.45, (v - bounds.min[a]) / 2 + 0.15));
+}
+
+/** Distance along `dir` (unit, target -> camera) at which a box of half extents `half` around the
+ * target fits a camera with vertical half-angle `vHalf` and aspect `aspect`. */
+export function fitDistance(half, dir, vHalf, aspect) {
+  const d = new THREE.Vector3(...dir).normalize();
+  const worldUp = Math.abs(d.y) > 0.999 ? new THREE.Vector3(0, 0, 1) : new THREE.Vector3(0, 1, 0);
+  const right = new THREE.Vector3().crossVectors(worldUp, d).normalize();
+  const up = new THREE.Vector3().crossVectors(d, right);
+  const tv = Math.tan(vHalf);
+  const th = tv * aspect;
+  let dist = 0;
+  for (const sx of [-1, 1]) for (const sy of [-1, 1]) for (const sz of [-1, 1]) {
+    const c = new THREE.Vector3(sx * half[0], sy * half[1], sz * half[2]);
+    const z = c.dot(d);
+    dist = Math.max(dist, z + Math.abs(c.dot(right)) / th, z + Math.abs(c.dot(up)) / tv);
+  }
+  return dist;
+}
+
+/** Default camera azimuth for a clip: a three-quarter view from the side the root travels past, so a
+ * long walk spreads across the picture instead of into its depth; the fixed default when the root
+ * stays put. Azimuth 0 looks from +z (the direction the figure faces at rest). */
+export function defaultAzimuth(clip) {
+  const n = clip.nFrames;
+  const step = clip.nJoints * 3;
+  const p = clip.positions;
+  const dx = p[(n - 1) * step] - p[0];
+  const dz = p[(n - 1) * step + 2] - p[2];
+  if (Math.hypot(dx, dz) < 0.75) return STYLE.azimuth_deg * DEG;
+  return Math.atan2(dx, dz) + 65 * DEG;
+}
+
+/** The shared camera state of a player or a grid: orbit angles, zoom, follow-root and trace toggles. */
+export class ViewState {
+  constructor() {
+    this.listeners = new Set();
+    this.follow = false;
+    this.trace = false;
+    this.reset();
+  }
+  reset() {
+    this.azimuth = this.defaultAzimuth ?? STYLE.azimuth_deg * DEG;
+    this.elevation = STYLE.elevation_deg * DEG;
+    this.zoom = 1;
+    this.changed();
+  }
+  set(props) {
+    Object.assign(this, props);
+    this.elevation = Math.min(Math.max(this.elevation, -5 * DEG), 85 * DEG);
+    this.zoom = Math.min(Math.max(this.zoom, 0.15), 4);
+    this.changed();
+  }
+  changed() {
+    for (const fn of this.listeners ?? []) fn();
+  }
+}
+
+export class SkeletonView {
+  /** `frameHalf`: half extents (m) of the box the camera frames around the clip's centre; a grid
+   * passes the largest of its clips so every view has the same scale. */
+  constructor(host, clip, viewState, { frameHalf = null } = {}) {
+    this.clip = clip;
+    this.viewState = viewState;
+    this.nJ = clip.nJoints;
+    this.frame = -1;
+    const bounds = clipBounds(clip);
+    this.floor = bounds.min[1];
+    this.centre = bounds.min.map((v, a) => (v + bounds.max[a]) / 2);
+    this.half = frameHalf ?? frameHalfFor(bounds);
+    this.radius = Math.hypot(...this.half);
+
+    this.canvas = document.createElement("canvas");
+    this.canvas.className = "mp-canvas";
+    host.appendChild(this.canvas);
+    this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: true });
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    this.renderer.shadowMap.enabled = true;
+    this.renderer.shadowMap.type = THREE.PCFShadowMap;
+    this.scene = new THREE.Scene();
+    this.scene.background = new THREE.Color(STYLE.background);
+    this.camera = new THREE.PerspectiveCamera(STYLE.fov_deg, 4 / 3, 0.05, 500);
+    this._buildScene(clip);
+    this.resize();
+  }
+
+  _buildScene(clip) {
+    const s = this.scene;
+    s.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 1.6));
+    const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+    sun.castShadow = true;
+    sun.shadow.mapSize.set(1024, 1024);
+    sun.shadow.radius = 4;
+    sun.shadow.bias = -0.0005;
+    this.sun = sun;
+    s.add(sun, sun.target);
+
+    const [cx, , cz] = this.centre;
+    const size = Math.ceil(Math.max(4, 2.4 * this.radius) / 0.5) * 0.5;
+    const ground = new THREE.Mesh(
+      new THREE.PlaneGeometry(size * 2, size * 2),
+      new THREE.MeshStandardMaterial({ color: STYLE.ground, roughness: 1 }),
+    );
+    ground.rotation.x = -Math.PI / 2;
+    ground.position.set(cx, this.floor, cz);
+    ground.receiveShadow = true;
+    s.add(ground);
+    const grid = new THREE.GridHelper(size * 2, Math.round((size * 2) / 0.5), STYLE.grid, STYLE.grid);
+    grid.position.set(cx, this.floor + 0.001, cz);
+    s.add(grid);
+
+    const colour = (side) => new THREE.Color(STYLE[side] ?? STYLE.centre);
+    const sides = sidesFor(clip.skeleton, this.nJ);
+    const material = new THREE.MeshStandardMaterial({ roughness: 0.55, metalness: 0.05 });
+    this.joints = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 16, 12), material, this.nJ);
+    for (let j = 0; j < this.nJ; j++) this.joints.setColorAt(j, colour(sides[j]));
+    this.bones = bonesFor(clip.skeleton, this.nJ);
+    this.boneMesh = new THREE.InstancedMesh(new THREE.CylinderGeometry(1, 1, 1, 12), material, Math.max(1, this.bones.length));
+    this.boneMesh.count = this.bones.length;
+    this.bones.forEach(([, , side], b) => this.boneMesh.setColorAt(b, colour(side)));
+    for (const m of [this.joints, this.boneMesh]) {
+      m.castShadow = true;
+      m.frustumCulled = false;
+      m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+      s.add(m);
+    }
+
+    const n = clip.nFrames;
+    const trace = new Float32Array(n * 3);
+    for (let f = 0; f < n; f++) {
+      const o = f * this.nJ * 3;
+      trace.set([clip.positions[o], this.floor + 0.004, clip.positions[o + 2]], f * 3);
+    }
+    const geom = new THREE.BufferGeometry();
+    geom.setAttribute("position", new THREE.BufferAttribute(trace, 3));
+    this.trace = new THREE.Line(geom, new THREE.LineBasicMaterial({ color: STYLE.trace }));
+    this.trace.visible = false;
+    s.add(this.trace);
+  }
+
+  /** The position of joint j in frame f, from the decoded clip. */
+  jointAt(f, j) {
+    const o = (f * this.nJ + j) * 3;
+    return new THREE.Vector3(this.clip.positions[o], this.clip.positions[o + 1], this.clip.positions[o + 2]);
+  }
+
+  showFrame(f) {
+    if (f === this.frame) return false;
+    this.frame = f;
+    const m = new THREE.Matrix4();
+    const q = new THREE.Quaternion();
+    const up = new THREE.Vector3(0, 1, 0);
+    const jr = STYLE.joint_radius;
+    for (let j = 0; j < this.nJ; j++) {
+      m.compose(this.jointAt(f, j), q.identity(), new THREE.Vector3(jr, jr, jr));
+      this.joints.setMatrixAt(j, m);
+    }
+    const br = STYLE.bone_radius;
+    this.bones.forEach(([a, b], i) => {
+      const pa = this.jointAt(f, a);
+      const pb = this.jointAt(f, b);
+      const dir = pb.clone().sub(pa);
+      const len = dir.length();
+      q.setFromUnitVectors(up, len > 1e-9 ? dir.divideScalar(len) : up);
+      m.compose(pa.add(pb).multiplyScalar(0.5), q, new THREE.Vector3(br, Math.max(len, 1e-6), br));
+      this.boneMesh.setMatrixAt(i, m);
+    });
+    this.joints.instanceMatrix.needsUpdate = true;
+    this.boneMesh.instanceMatrix.needsUpdate = true;
+    return true;
+  }
+
+  /** Displayed (instance) position of joint j: what is on screen, for tests. */
+  displayedJoint(j) {
+    const m = new THREE.Matrix4();
+    this.joints.getMatrixAt(j, m);
+    return new THREE.Vector3().setFromMatrixPosition(m);
+  }
+
+  updateCamera() {
+    const v = this.viewState;
+    const target = new THREE.Vector3(...this.centre);
+    if (v.follow && this.frame >= 0) {
+      const root = this.jointAt(this.frame, 0);
+      target.set(root.x, this.centre[1], root.z);
+    }
+    const ce = Math.cos(v.elevation);
+    const dir = [ce * Math.sin(v.azimuth), Math.sin(v.elevation), ce * Math.cos(v.azimuth)];
+    const half = v.follow ? [1.1, Math.max(1, this.half[1]), 1.1] : this.half;
+    const dist = fitDistance(half, dir, (this.camera.fov * DEG) / 2, this.camera.aspect) * 1.04 * v.zoom;
+    const radius = Math.hypot(...half);
+    this.camera.position.set(target.x + dist * dir[0], target.y + dist * dir[1], target.z + dist * dir[2]);
+    this.camera.lookAt(target);
+    this.camera.near = Math.max(0.02, dist / 100);
+    this.camera.far = dist * 10 + 50;
+    this.camera.updateProjectionMatrix();
+    // keep the shadow camera around what is visible
+    const sr = Math.max(2, radius * 1.5);
+    Object.assign(this.sun.shadow.camera, { left: -sr, right: sr, top: sr, bottom: -sr, near: 0.1, far: 40 });
+    this.sun.shadow.camera.updateProjectionMatrix();
+    this.sun.position.set(target.x + 3, target.y + 8, target.z + 4);
+    this.sun.target.position.copy(target);
+    this.trace.visible = v.trace;
+  }
+
+  render() {
+    this.updateCamera();
+    this.renderer.render(this.scene, this.camera);
+  }
+
+  resize() {
+    const w = Math.max(1, this.canvas.clientWidth);
+    const h = Math.max(1, this.canvas.clientHeight);
+    this.renderer.setSize(w, h, false);
+    this.camera.aspect = w / h;
+  }
+
+  /** Page coordinates of joint j as drawn now (tests read the pixel there). */
+  jointOnPage(j) {
+    this.updateCamera();
+    const p = this.displayedJoint(j).project(this.camera);
+    const r = this.canvas.getBoundingClientRect();
+    return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
+  }
+
+  dispose() {
+    this.renderer.dispose();
+    this.renderer.forceContextLoss?.();
+    this.canvas.remove();
+  }
+}
