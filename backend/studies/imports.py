@@ -275,7 +275,7 @@ class _Builder:
                                 "study; this caption-ranking study takes <item_id>.npy (the item's motion) and "
                                 "captions as CSV/JSON")
             return
-        clip = load_motion(where, filename, data, self.problem)
+        clip = load_motion(where, where, data, self.problem)
         if clip is None:
             return
         if self.caption:
@@ -357,37 +357,36 @@ def _close_id(item_id: str, known: set[str]) -> list[str]:
     return same_number[:1] or difflib.get_close_matches(item_id, sorted(known), n=1)
 
 
-def load_motion(where, filename, data: bytes, problem) -> Clip | None:
+def load_motion(where, source, data: bytes, problem) -> Clip | None:
     """Validate one .npy upload with the motion core; joints (T,J,3) or features (T,D) → a Clip."""
     try:
         from worker.motion.features import features_to_joints
         from worker.motion.io import MotionFormatError, load_array, validate_features, validate_joints
-        from worker.motion.skeleton import get_skeleton
-    except ImportError as exc:  # the motion core lands separately; say so instead of failing obscurely
+    except ImportError as exc:  # the motion core is a separate part of the tree; say so plainly
         problem(where, f"motion imports need the motion core (worker.motion), which is not installed: {exc}")
         return None
-    if len(data) > settings.MAX_UPLOAD_BYTES:
-        problem(where, f"{len(data) / 2**20:.1f} MiB; a motion file may have at most "
-                       f"{settings.MAX_UPLOAD_BYTES / 2**20:.1f} MiB")
+    limit = settings.MAX_UPLOAD_BYTES
+    if len(data) > limit:
+        problem(where, f"{len(data) / 2**20:.1f} MiB; a motion file may have at most {limit / 2**20:.1f} MiB")
         return None
     try:
-        arr = load_array(data)
-        if arr.ndim == 3:
-            joints = validate_joints(arr)
-            skeleton = get_skeleton(joints.shape[1])
-            return Clip(source=filename, joints=joints.astype(np.float32), skeleton=skeleton.name,
-                        fps=skeleton.fps, input_format="joints")
+        arr = load_array(data, max_bytes=limit)
+        if arr.ndim == 3 or (arr.ndim == 2 and arr.shape[1] in (66, 63)):
+            joints, skeleton = validate_joints(arr)
+            return Clip(source=source, joints=joints, skeleton=skeleton.name, fps=skeleton.fps,
+                        input_format="joints")
         if arr.ndim == 2:
-            feats = validate_features(arr)
-            skeleton = get_skeleton(feats.shape[1])
-            joints = features_to_joints(feats, skeleton)
-            return Clip(source=filename, joints=np.asarray(joints, dtype=np.float32), skeleton=skeleton.name,
-                        fps=skeleton.fps, input_format="features", features=feats.astype(np.float32))
+            feats, skeleton = validate_features(arr)
+            try:
+                joints, _ = validate_joints(features_to_joints(feats, skeleton))
+            except MotionFormatError as exc:
+                problem(where, f"the features do not decode to a usable motion: {exc.problem}")
+                return None
+            return Clip(source=source, joints=joints, skeleton=skeleton.name, fps=skeleton.fps,
+                        input_format="features", features=feats)
         problem(where, f"array of shape {tuple(arr.shape)}: expected joints (T, 22, 3) or HumanML3D features (T, 263)")
     except MotionFormatError as exc:
-        problem(where, str(exc))
-    except ValueError as exc:
-        problem(where, f"not a usable motion: {exc}")
+        problem(where, exc.problem)
     return None
 
 
