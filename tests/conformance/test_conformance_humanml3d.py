@@ -73,3 +73,26 @@ def test_std_blocks_and_checkpoint_std(ref):
     np.testing.assert_allclose(meta[0], 0.00256511, rtol=1e-5)
     np.testing.assert_allclose(meta[259:], 0.0711865, rtol=1e-5)
     np.testing.assert_array_equal(meta[4:259], std[4:259])
+
+
+def test_dataset_reader_on_real_files(ref, tmp_path):
+    """The reader on the official layout built from the real clip, with official-format captions."""
+    import shutil
+
+    from worker.motion.dataset import MotionTextDataset
+    root = tmp_path / "HumanML3D"
+    (root / "new_joint_vecs").mkdir(parents=True)
+    (root / "texts").mkdir()
+    shutil.copy(REF / f"new_joint_vecs__{CLIP}.npy", root / "new_joint_vecs" / f"{CLIP}.npy")
+    shutil.copy(REF / "Mean.npy", root / "Mean.npy")
+    shutil.copy(REF / "Std.npy", root / "Std.npy")
+    (root / "texts" / f"{CLIP}.txt").write_text(
+        "a person walks forward.#a/DET person/NOUN walk/VERB forward/ADV#0.0#0.0\n"
+        "the person turns around.#the/DET person/NOUN turn/VERB around/ADV#1.0#4.0\n")
+    (root / "test.txt").write_text(f"{CLIP}\n")
+    ds = MotionTextDataset(root, "test")
+    assert [s.name for s in ds] == [f"A_{CLIP}", CLIP]
+    assert ds[CLIP].length == 170 and ds[f"A_{CLIP}"].length == 60
+    np.testing.assert_array_equal(ds[f"A_{CLIP}"].motion, ref["vecs"][20:80])
+    item = ds.eval_item(CLIP, np.random.default_rng(0), coin="single", start=1)
+    np.testing.assert_allclose(item.motion[:168], (ref["vecs"][1:169] - ref["mean"]) / ref["std"], rtol=1e-5)

@@ -156,13 +156,23 @@ def _decode_lines(data: bytes, path) -> list[str]:
     return text.split("\n")
 
 
-def read_text_file(path) -> list[Caption]:
-    """All captions of one ``texts/<id>.txt``; blank lines are ignored, an empty file is an error."""
+def read_text_file(path, problems: list[str] | None = None) -> list[Caption]:
+    """All captions of one ``texts/<id>.txt``; blank lines are ignored, an empty file is an error.
+    With a ``problems`` list, bad lines are recorded there and skipped instead of raising."""
     path = Path(path)
     if not path.is_file():
         raise DatasetError("caption file not found", path=path)
     lines = _decode_lines(path.read_bytes(), path)
-    caps = [parse_text_line(line, path=path, lineno=i) for i, line in enumerate(lines, 1) if line.strip()]
+    caps = []
+    for i, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            caps.append(parse_text_line(line, path=path, lineno=i))
+        except DatasetError as exc:
+            if problems is None:
+                raise
+            problems.append(str(exc))
     if not caps:
         raise DatasetError("caption file is empty (no caption lines)", path=path, line=1)
     return caps
@@ -291,13 +301,17 @@ class MotionTextDataset:
     ``samples`` holds whole clips (name = id, all their whole-clip captions) and sub-segment samples
     (name = 'A_<id>', one caption each), in the official order: a clip's segments come before the clip.
     ``mean``/``std`` default to the folder's Mean.npy/Std.npy; pass a checkpoint's meta statistics (see
-    :func:`load_checkpoint_meta`) to feed a model."""
+    :func:`load_checkpoint_meta`) to feed a model.
+
+    Every problem raises :class:`DatasetError` naming the file and line. With ``strict=False`` (closer to
+    the official loader, which skips what it cannot parse) bad caption lines and clips whose caption file
+    is missing, empty or not UTF-8 are skipped and described in ``problems`` instead."""
 
     def __init__(self, root, split: str = "train", *, skeleton: Skeleton | str | None = None,
                  motion_dir: str = "new_joint_vecs", text_dir: str = "texts", min_motion_len: int | None = None,
                  max_motion_len: int = MAX_MOTION_LEN, max_motion_length: int = MAX_MOTION_LENGTH,
                  unit_length: int = UNIT_LENGTH, max_text_len: int = MAX_TEXT_LEN, mean=None, std=None,
-                 vectorizer=None, limit: int | None = None):
+                 vectorizer=None, limit: int | None = None, strict: bool = True):
         self.root = Path(root)
         if not self.root.is_dir():
             raise DatasetError("data-set folder not found", path=self.root)
@@ -332,6 +346,8 @@ class MotionTextDataset:
         self.unit_length = unit_length
         self.max_text_len = max_text_len
         self.vectorizer = vectorizer
+        self.strict = strict
+        self.problems: list[str] = []
         self.samples: list[MotionSample] = []
         self.skipped: dict[str, int] = {"clip_length": 0, "segment_length": 0, "no_whole_clip_caption": 0}
         for clip_id, lineno in ids:
@@ -376,13 +392,20 @@ class MotionTextDataset:
             self.skipped["clip_length"] += 1
             return
         text_path = self.text_dir / f"{clip_id}.txt"
-        if not text_path.is_file():
-            raise DatasetError(f"split id {clip_id!r} has no {self.text_dir.name}/{clip_id}.txt",
-                               path=self.split_path, line=lineno)
+        try:
+            if not text_path.is_file():
+                raise DatasetError(f"split id {clip_id!r} has no {self.text_dir.name}/{clip_id}.txt",
+                                   path=self.split_path, line=lineno)
+            captions = read_text_file(text_path, None if self.strict else self.problems)
+        except DatasetError as exc:
+            if self.strict:
+                raise
+            self.problems.append(str(exc))
+            return
         whole: list[Caption] = []
         used: set[str] = set()
         letters = iter(string.ascii_uppercase[:23])  # the official alphabet 'A'..'W'
-        for cap in read_text_file(text_path):
+        for cap in captions:
             if cap.whole_clip:
                 whole.append(cap)
                 continue

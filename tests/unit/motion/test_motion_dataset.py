@@ -187,3 +187,13 @@ def test_checkpoint_meta(tmp_path):
     np.save(tmp_path / "meta" / "std.npy", np.ones(10))
     with pytest.raises(DatasetError, match="std.npy"):
         load_checkpoint_meta(tmp_path)
+
+
+def test_non_strict_collects_problems(tmp_path):
+    ids = _write_layout(tmp_path)
+    (tmp_path / "texts" / f"{ids[0]}.txt").write_text("good#good/ADJ#0#0\nbad line\n")
+    (tmp_path / "texts" / f"{ids[1]}.txt").write_bytes(b"\xff\xfe")
+    ds = MotionTextDataset(tmp_path, strict=False)
+    assert [s.name for s in ds] == ["000000", "000003"]
+    assert len(ds.problems) == 2 and "000000.txt, line 2: truncated" in ds.problems[0]
+    assert "not UTF-8" in ds.problems[1]
