@@ -179,7 +179,7 @@ def render_clip(joints, skeleton, out_prefix, *, formats=FORMATS, size: int = 48
     if sk.n_joints != joints.shape[1]:
         raise ValueError(f"{sk.name} has {sk.n_joints} joints but the clip has {joints.shape[1]}")
     fps = float(fps or sk.fps)
-    size = max(16, int(round(size / 16)) * 16)  # H.264 wants multiples of 16
+    size = max(16, round(size / 16) * 16)  # H.264 wants multiples of 16
     out_prefix = Path(out_prefix)
     out_prefix.parent.mkdir(parents=True, exist_ok=True)
 

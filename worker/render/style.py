@@ -3,6 +3,8 @@
 `frontend/src/generated/skeletons.json` is written from this module and worker/motion/skeleton.py by
 `python -m worker.render.export_frontend`; a unit test fails when the two drift apart.
 """
+from itertools import pairwise
+
 from worker.motion.skeleton import HUMANML3D, KIT
 
 STYLE = {
@@ -31,7 +33,7 @@ def bones(skeleton) -> list[tuple[int, int, str]]:
     """(parent, child, side) for every bone of the kinematic chains; a bone takes its child's side."""
     out = []
     for chain in skeleton.kinematic_chain:
-        for a, b in zip(chain[:-1], chain[1:]):
+        for a, b in pairwise(chain):
             out.append((a, b, joint_side(skeleton.joint_names[b])))
     return out
 
