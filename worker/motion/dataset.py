@@ -46,7 +46,9 @@ __all__ = [
     "parse_text_line",
     "read_split",
     "read_text_file",
+    "read_token_file",
     "text_tensors",
+    "token_segment_name",
     "token_slice",
 ]
 
@@ -186,6 +188,34 @@ def frame_slice(start: float, end: float) -> slice:
 def token_slice(start: float, end: float) -> slice:
     """Motion tokens of a sub-segment caption (seconds x 5)."""
     return slice(int(start * TOKENS_PER_SECOND_TAG), int(end * TOKENS_PER_SECOND_TAG))
+
+
+def token_segment_name(clip_id: str, start: float, end: float) -> str:
+    """Sample name the official token data sets give a sub-segment caption: '%s_%f_%f'."""
+    return f"{clip_id}_{start:f}_{end:f}"
+
+
+def read_token_file(path, n_codes: int = 1024) -> list[list[int]]:
+    """A motion-token file (``<VQ name>/<id>.txt``: one line of space-separated code ids per tokenisation
+    pass, officially 5). Ids must be 0 <= id < n_codes."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError("token file not found", path=path)
+    out = []
+    for i, line in enumerate(_decode_lines(path.read_bytes(), path), 1):
+        if not line.strip():
+            continue
+        try:
+            ids = [int(x) for x in line.split()]
+        except ValueError:
+            raise DatasetError("motion tokens must be integers separated by spaces", path=path, line=i) from None
+        bad = next((x for x in ids if not 0 <= x < n_codes), None)
+        if bad is not None:
+            raise DatasetError(f"token {bad} is outside the codebook (0..{n_codes - 1})", path=path, line=i)
+        out.append(ids)
+    if not out:
+        raise DatasetError("token file is empty", path=path, line=1)
+    return out
 
 
 def read_split(path) -> list[tuple[str, int]]:
@@ -431,6 +461,21 @@ class MotionTextDataset:
         name = f"{k}_{clip_id}"
         used.add(name)
         return name
+
+    def load_joints(self, clip_id: str, joints_dir: str = "new_joints") -> np.ndarray:
+        """``new_joints/<id>.npy`` (T, J, 3) float32, in the data set's units (KIT-ML: millimetres)."""
+        path = self.root / joints_dir / f"{clip_id}.npy"
+        if not path.is_file():
+            raise DatasetError(f"no {joints_dir}/{clip_id}.npy", path=self.root)
+        a = load_array(path, name=str(path))
+        j = self.skeleton.n_joints
+        if a.ndim == 2 and a.shape[1] == 3 * j:
+            a = a.reshape(len(a), j, 3)
+        if a.ndim != 3 or a.shape[1:] != (j, 3):
+            raise DatasetError(f"joints must have shape (T, {j}, 3), found {a.shape}", path=path)
+        if not np.all(np.isfinite(a)):
+            raise DatasetError("joints hold NaN or infinite values", path=path)
+        return a.astype(np.float32, copy=False)
 
     # -- access
     def __len__(self) -> int:

@@ -12,7 +12,9 @@ from worker.motion.dataset import (
     normalise,
     parse_text_line,
     read_text_file,
+    read_token_file,
     text_tensors,
+    token_segment_name,
     token_slice,
 )
 
@@ -197,3 +199,26 @@ def test_non_strict_collects_problems(tmp_path):
     assert [s.name for s in ds] == ["000000", "000003"]
     assert len(ds.problems) == 2 and "000000.txt, line 2: truncated" in ds.problems[0]
     assert "not UTF-8" in ds.problems[1]
+
+
+def test_joints_and_token_files(tmp_path):
+    ids = _write_layout(tmp_path)
+    ds = MotionTextDataset(tmp_path)
+    (tmp_path / "new_joints").mkdir()
+    np.save(tmp_path / "new_joints" / f"{ids[0]}.npy", np.zeros((60, 66), np.float32))
+    assert ds.load_joints(ids[0]).shape == (60, 22, 3)
+    np.save(tmp_path / "new_joints" / f"{ids[1]}.npy", np.zeros((60, 21, 3), np.float32))
+    with pytest.raises(DatasetError, match=r"000001\.npy: joints must have shape \(T, 22, 3\)"):
+        ds.load_joints(ids[1])
+    with pytest.raises(DatasetError, match="no new_joints/000002.npy"):
+        ds.load_joints(ids[2])
+    p = tmp_path / "tok.txt"
+    p.write_text("1 2 3\n4 5\n")
+    assert read_token_file(p) == [[1, 2, 3], [4, 5]]
+    p.write_text("1 2 3\n4 x\n")
+    with pytest.raises(DatasetError, match=r"tok\.txt, line 2: motion tokens must be integers"):
+        read_token_file(p)
+    p.write_text("1 2 1024\n")
+    with pytest.raises(DatasetError, match="outside the codebook"):
+        read_token_file(p)
+    assert token_segment_name("000001", 1.5, 3.0) == "000001_1.500000_3.000000"
