@@ -130,8 +130,10 @@ class StudyForm(forms.ModelForm):
             if code and not code.replace("-", "").replace("_", "").isalnum():
                 self.add_error(f, "Use letters, digits, '-' and '_' only.")
         if provider == Study.Provider.PROLIFIC:
-            if not codes["completion_code"]:
-                self.add_error("completion_code", "Prolific studies need the completion code for completed work.")
+            for f, outcome in (("completion_code", "completed work"), ("code_failed_attention", "a failed attention "
+                               "check"), ("code_no_consent", "declined consent")):
+                if not codes[f]:
+                    self.add_error(f, f"Prolific studies need a completion code for {outcome}.")
             if not get("completion_redirect"):
                 data["completion_redirect"] = PROLIFIC_COMPLETE_URL
         used = {}

@@ -16,7 +16,8 @@ def study_progress(study: Study) -> dict:
     tasks = Task.objects.filter(assignment__study=study)
     task_counts = dict(tasks.values_list("status").annotate(n=Count("id")))
     rating = Q(tasks__purpose=Task.Purpose.RATING)
-    items = Item.objects.filter(study=study, check_kind="").annotate(
+    # Coverage is about the items rated for the results: gold (quiz) items and attention checks are not.
+    items = Item.objects.filter(study=study, check_kind="", is_gold=False).annotate(
         accepted=Count("tasks", filter=rating & Q(tasks__status=T.ACCEPTED)),
         too_fast=Count("tasks", filter=rating & Q(tasks__status=T.REJECTED_TOO_FAST)),
         pending=Count("tasks", filter=rating & Q(tasks__status=T.PENDING)),

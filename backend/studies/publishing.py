@@ -59,8 +59,12 @@ def structure_problems(study: Study) -> list[str]:
         problems.append(_listed(f"{len(two_gt)} item(s) have more than one ground-truth candidate", two_gt))
     if study.ratings_per_item < 1:
         problems.append("ratings per item must be at least 1")
-    if study.provider == Study.Provider.PROLIFIC and not study.completion_code:
-        problems.append("Prolific studies need a completion code for completed work (edit the study)")
+    if study.provider == Study.Provider.PROLIFIC:
+        missing = [outcome for outcome, code in (("completed", study.completion_code),
+                                                 ("failed attention check", study.code_failed_attention),
+                                                 ("no consent", study.code_no_consent)) if not code]
+        if missing:
+            problems.append("Prolific studies need a completion code per outcome; missing: " + ", ".join(missing))
     return problems
 
 

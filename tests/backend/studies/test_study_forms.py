@@ -68,7 +68,8 @@ def test_slug_made_unique_and_reserved(rc, make_study):
     ({"attention_check_rate": 0.2, "max_failed_checks": 0}, "max_failed_checks", "at least 1 failed check"),
     ({"requires_qualification": "on", "quiz_size": 0}, "quiz_size", "quiz of at least 1"),
     ({"assignment_timeout_minutes": 0}, "assignment_timeout_minutes", "at least 1 minute"),
-    ({"provider": "prolific"}, "completion_code", "Prolific studies need the completion code"),
+    ({"provider": "prolific"}, "completion_code", "Prolific studies need a completion code for completed work"),
+    ({"provider": "prolific"}, "code_no_consent", "Prolific studies need a completion code for declined consent"),
     ({"completion_code": "A B"}, "completion_code", "letters, digits"),
     ({"completion_code": "C1", "code_no_consent": "C1"}, "code_no_consent", "each outcome needs its own code"),
     ({"completion_redirect": "not a url"}, "completion_redirect", "Enter a valid URL"),
@@ -86,7 +87,8 @@ def test_validation_messages(rc, overrides, field, message):
 
 
 def test_prolific_gets_the_default_redirect(rc):
-    rc.post(reverse("studies:create"), form_data(provider="prolific", completion_code="C0MPL3TE"))
+    rc.post(reverse("studies:create"), form_data(provider="prolific", completion_code="C0MPL3TE",
+                                                 code_failed_attention="F41L", code_no_consent="N0C0NS"))
     study = Study.objects.get()
     assert study.completion_redirect == "https://app.prolific.com/submissions/complete?cc={code}"
 

@@ -1,0 +1,137 @@
+"""Publishing and closing: precise refusals that change nothing, and the rater engine's launch hook."""
+import sys
+
+import pytest
+from django.urls import reverse
+
+from backend.studies import publishing
+from backend.studies.models import Candidate, Item, System
+
+from .helpers import clip_record
+
+pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
+
+
+def fill(study, n_items=2, n_cands=None, gt=True):
+    n_cands = study.candidates_per_item if n_cands is None else n_cands
+    gt_sys, _ = System.objects.get_or_create(name="ground_truth", defaults={"kind": "ground_truth"})
+    for i in range(n_items):
+        kw = {"motion": clip_record(f"i{i}.npy")} if study.kind == "caption_ranking" else {"text": f"description {i}"}
+        item = Item.objects.create(study=study, external_id=f"i{i}", **kw)
+        for k in range(n_cands):
+            system = gt_sys if (gt and k == 0) else System.objects.get_or_create(name=f"sys{k}")[0]
+            ckw = {"text": f"caption {i}.{k} about walking"} if study.kind == "caption_ranking" else {"motion": clip_record()}
+            Candidate.objects.create(item=item, system=system, **ckw)
+
+
+def publish(rc, study):
+    r = rc.post(reverse("studies:publish", args=[study.slug]), follow=True)
+    study.refresh_from_db()
+    return [str(m) for m in r.context["messages"]]
+
+
+def test_publish_a_complete_study_then_close_it(rc, make_study):
+    study = make_study(slug="ok", candidates_per_item=3)
+    fill(study)
+    assert publish(rc, study) == ["The study is live: raters can start now."]
+    assert study.status == "live" and study.published_at is not None
+    r = rc.get(reverse("studies:detail", args=["ok"]))
+    assert b'id="close"' in r.content and b'id="publish"' not in r.content
+    r = rc.post(reverse("studies:close", args=["ok"]), follow=True)
+    study.refresh_from_db()
+    assert study.status == "closed" and study.closed_at is not None
+    assert "Closed" in [str(m) for m in r.context["messages"]][0]
+    # Neither can happen twice.
+    assert publishing.close(study) == ["only a live study can be closed; this one is closed"]
+    assert publishing.publish(study) == ["the study is closed; only draft or ready studies can be published"]
+
+
+def test_no_items(rc, make_study):
+    study = make_study(slug="empty")
+    assert publish(rc, study) == ["Not published: the study has no items yet: import motions or descriptions first."]
+    assert study.status == "draft" and study.published_at is None
+
+
+def test_fewer_and_more_candidates(rc, make_study):
+    study = make_study(slug="few", candidates_per_item=3)
+    fill(study, n_items=2, n_cands=2)
+    msgs = publish(rc, study)
+    assert msgs == ["Not published: 2 item(s) have fewer than 3 candidates: i0 (2), i1 (2)."]
+    study.candidates_per_item = 2
+    study.save()
+    extra = Item.objects.get(external_id="i0")
+    Candidate.objects.create(item=extra, system=System.objects.create(name="late"), text="x")
+    assert publish(rc, study) == ["Not published: 1 item(s) have more than the 2 candidates shown per item: i0 (3)."]
+    assert study.status == "draft"
+
+
+def test_caption_items_need_motion_and_text(rc, make_study):
+    study = make_study(slug="cap", candidates_per_item=2)
+    fill(study, n_items=1)
+    item = Item.objects.create(study=study, external_id="nomotion")
+    Candidate.objects.create(item=item, system=System.objects.get(name="ground_truth"), text="a")
+    Candidate.objects.create(item=item, system=System.objects.get(name="sys1"), text="")
+    problems = publishing.structure_problems(study)
+    assert problems == ["1 item(s) have no motion to show: nomotion",
+                        "1 item(s) have candidates without a caption: nomotion"]
+
+
+def test_motion_items_need_text_and_motions(rc, make_study):
+    study = make_study(slug="mot", kind="motion_ranking", candidates_per_item=2)
+    fill(study, n_items=1)
+    item = Item.objects.create(study=study, external_id="notext")
+    Candidate.objects.create(item=item, system=System.objects.get(name="ground_truth"), motion=clip_record())
+    Candidate.objects.create(item=item, system=System.objects.get(name="sys1"))
+    assert publishing.structure_problems(study) == ["1 item(s) have no description: notext",
+                                                    "1 item(s) have candidates without a motion: notext"]
+
+
+def test_engine_problems_refuse_and_roll_back(rc, make_study):
+    study = make_study(slug="quiz", candidates_per_item=2, requires_qualification=True, quiz_size=3)
+    fill(study)
+    msgs = publish(rc, study)
+    assert len(msgs) == 1 and msgs[0].startswith("Not published: ") and "gold items" in msgs[0]
+    assert study.status == "draft"
+
+
+def test_prolific_codes_are_required(rc, make_study):
+    study = make_study(slug="pro", candidates_per_item=2, provider="prolific", completion_code="C1")
+    fill(study)
+    assert publish(rc, study) == ["Not published: Prolific studies need a completion code per outcome; missing: "
+                                  "failed attention check, no consent."]
+
+
+def test_engine_missing_is_reported(rc, make_study, monkeypatch):
+    study = make_study(slug="noeng", candidates_per_item=2)
+    fill(study)
+    monkeypatch.setitem(sys.modules, "backend.raters.engine", None)  # import now fails with ImportError
+    assert publish(rc, study) == ["Not published: " + publishing.ENGINE_MISSING + "."]
+    assert study.status == "draft"
+
+
+def test_detail_page_shows_links_problems_and_seams(rc, make_study):
+    study = make_study(slug="show", title="Show me", invite_token="abc123", candidates_per_item=3)
+    fill(study, n_items=1, n_cands=2)
+    html = rc.get(reverse("studies:detail", args=["show"])).content.decode()
+    assert "http://testserver/r/show/?invite=abc123" in html
+    assert "1 item(s) have fewer than 3 candidates: i0 (2)" in html
+    assert 'href="/r/show/?preview=1"' in html and 'href="/results/show/"' in html
+    assert "Generation on the model workers is not available yet" in html
+    assert "caption 0.1 about walking" in html and "sys1" in html
+    study.provider = "prolific"
+    study.save()
+    html = rc.get(reverse("studies:detail", args=["show"])).content.decode()
+    assert ("http://testserver/r/show/?PROLIFIC_PID={{%PROLIFIC_PID%}}&amp;STUDY_ID={{%STUDY_ID%}}"
+            "&amp;SESSION_ID={{%SESSION_ID%}}") in html
+    study.provider = "mturk"
+    study.save()
+    html = rc.get(reverse("studies:detail", args=["show"])).content.decode()
+    assert "http://testserver/r/show/?workerId=WORKER_ID&amp;assignmentId=ASSIGNMENT_ID&amp;hitId=HIT_ID" in html
+
+
+def test_builtin_systems_are_listed(rc, make_study):
+    make_study(slug="b")
+    System.objects.create(name="TM2T beam 4", kind="builtin", generator="motion2text", checkpoint="tm2t_t2m",
+                          decoding={"beam": 4})
+    html = rc.get(reverse("studies:detail", args=["b"])).content.decode()
+    assert "TM2T beam 4" in html and "tm2t_t2m" in html and "motion → text" in html
