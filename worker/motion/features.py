@@ -17,8 +17,9 @@ TM2T ``scripts/motion_process.py``), step by step:
    6D rotations of joints 1..J-1, local velocities of all joints, contacts (left, right)].
 
 ``features_to_joints`` is the official ``recover_from_ric``. Everything computes in float64; results are
-float32 like the official files. Positions are in the skeleton's data units (metres for HumanML3D,
-millimetres for KIT-ML, whose official features are in mm).
+float32 like the official files. Features are in the data set's own units (metres for HumanML3D,
+millimetres for KIT-ML, like the official KIT features); joints given to and returned by this module are
+in metres (pass ``units="data"`` to get KIT joints in millimetres, as the official ``new_joints``).
 """
 from __future__ import annotations
 
@@ -202,11 +203,19 @@ def joints_to_features(joints, skeleton: Skeleton = HUMANML3D, feet_threshold: f
     return out.astype(np.float32)
 
 
-def canonicalise(joints, skeleton: Skeleton = HUMANML3D) -> np.ndarray:
+def _unit_divisor(skeleton: Skeleton, units: str) -> float:
+    if units == "m":
+        return skeleton.units_per_metre
+    if units == "data":
+        return 1.0
+    raise ValueError(f"units must be 'm' or 'data', not {units!r}")
+
+
+def canonicalise(joints, skeleton: Skeleton = HUMANML3D, *, units: str = "m") -> np.ndarray:
     """What a joints -> features -> joints round trip returns: the clip retargeted to the uniform skeleton,
     on the floor, starting at the XZ origin facing +Z, last frame dropped. (T-1, J, 3) float32."""
     skeleton = get_skeleton(skeleton)
-    return _canonical(joints, skeleton)[:-1].astype(np.float32)
+    return (_canonical(joints, skeleton)[:-1] / _unit_divisor(skeleton, units)).astype(np.float32)
 
 
 def _features_array(features, skeleton: Skeleton) -> np.ndarray:
@@ -231,9 +240,11 @@ def recover_root_rot_pos(features, skeleton: Skeleton = HUMANML3D) -> tuple[np.n
     return quat, r_pos
 
 
-def features_to_joints(features, skeleton: Skeleton = HUMANML3D) -> np.ndarray:
-    """Official ``recover_from_ric``: features (T, D) -> joints (T, J, 3) float32."""
+def features_to_joints(features, skeleton: Skeleton = HUMANML3D, *, units: str = "m") -> np.ndarray:
+    """Official ``recover_from_ric``: features (T, D) -> joints (T, J, 3) float32, in metres (``units="data"``:
+    the data set's own units, i.e. millimetres for KIT-ML)."""
     skeleton = get_skeleton(skeleton)
+    div = _unit_divisor(skeleton, units)
     f = _features_array(features, skeleton)
     j = skeleton.n_joints
     quat, r_pos = recover_root_rot_pos(f, skeleton)
@@ -241,7 +252,7 @@ def features_to_joints(features, skeleton: Skeleton = HUMANML3D) -> np.ndarray:
     pos = qrot(qinv(quat)[:, None], ric)
     pos[..., 0] += r_pos[:, None, 0]
     pos[..., 2] += r_pos[:, None, 2]
-    return np.concatenate([r_pos[:, None], pos], axis=1).astype(np.float32)
+    return (np.concatenate([r_pos[:, None], pos], axis=1) / div).astype(np.float32)
 
 
 def mirror_joints(joints, skeleton: Skeleton = HUMANML3D) -> np.ndarray:

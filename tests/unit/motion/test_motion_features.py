@@ -37,8 +37,10 @@ def test_roundtrip_kit(seed, frames):
     j = random_clip(seed, frames, skeleton=KIT)
     f = joints_to_features(j, KIT)
     assert f.shape == (frames - 1, 251)
-    # KIT features are in millimetres, like the official ones
-    np.testing.assert_allclose(features_to_joints(f, KIT), canonicalise(j, KIT), atol=1e-4 * 1000)
+    np.testing.assert_allclose(features_to_joints(f, KIT), canonicalise(j, KIT), atol=1e-4)
+    # KIT features (and units="data" joints) are in millimetres, like the official ones
+    np.testing.assert_allclose(features_to_joints(f, KIT, units="data"), canonicalise(j, KIT) * 1000, atol=0.1)
+    assert 500 < f[:, 3].mean() < 1500  # root height in mm
 
 
 @SETTINGS
