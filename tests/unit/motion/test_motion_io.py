@@ -3,6 +3,8 @@ import pickle
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from worker.motion import quaternion as Q
 from worker.motion.io import (
@@ -155,3 +157,19 @@ def test_save_and_load(tmp_path):
     assert not (tmp_path / "c.npy").exists()
     save_features(tmp_path / "f.npy", np.ones((3, 263)))
     assert np.load(tmp_path / "f.npy").dtype == np.float32
+
+
+@settings(max_examples=150, deadline=None)
+@given(data=st.binary(max_size=400), cut=st.integers(0, 2000), which=st.sampled_from(["raw", "npy", "npz"]))
+def test_load_array_fuzz_only_raises_motion_format_error(data, cut, which):
+    if which == "npy":
+        data = _npy_bytes(_clip(t=3))[:cut] + data[:3]
+    elif which == "npz":
+        buf = io.BytesIO()
+        np.savez_compressed(buf, joints=_clip(t=3))
+        data = buf.getvalue()[:cut]
+    try:
+        arr = load_array(data)
+    except MotionFormatError:
+        return
+    assert isinstance(arr, np.ndarray) and arr.dtype.kind in "biuf"
