@@ -170,8 +170,10 @@ export class RankingWidget {
   onPointerDown(e, li) {
     if (e.button !== 0 || e.target.closest("a, button, input, select, textarea, video")) return;
     e.preventDefault();
-    li.setPointerCapture?.(e.pointerId);
+    li.focus();
     li.classList.add("rk-dragging");
+    // listen on the document: moving the item in the DOM would drop a pointer capture on it
+    const doc = li.ownerDocument;
     const start = this.order().join(",");
     const onMove = (ev) => {
       const others = [...this.list.querySelectorAll(":scope > li[data-index]")].filter((x) => x !== li);
@@ -186,14 +188,14 @@ export class RankingWidget {
       }
     };
     const onUp = () => {
-      li.removeEventListener("pointermove", onMove);
-      li.removeEventListener("pointerup", onUp);
-      li.removeEventListener("pointercancel", onUp);
+      doc.removeEventListener("pointermove", onMove);
+      doc.removeEventListener("pointerup", onUp);
+      doc.removeEventListener("pointercancel", onUp);
       li.classList.remove("rk-dragging");
       if (this.order().join(",") !== start) this.commit("drag");
     };
-    li.addEventListener("pointermove", onMove);
-    li.addEventListener("pointerup", onUp);
-    li.addEventListener("pointercancel", onUp);
+    doc.addEventListener("pointermove", onMove);
+    doc.addEventListener("pointerup", onUp);
+    doc.addEventListener("pointercancel", onUp);
   }
 }
