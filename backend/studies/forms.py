@@ -1,4 +1,5 @@
 """Researcher forms: the study settings form and the import upload form."""
+import re
 import secrets
 
 from django import forms
@@ -21,6 +22,7 @@ FIELDSETS = [
                      "completion_redirect"]),
 ]
 
+CODE_RE = re.compile(r"[A-Za-z0-9_-]+")
 RESERVED_SLUGS = {"new"}  # /studies/new/ is the create page
 
 # What cannot change once raters may have seen the study (their tasks were built from these).
@@ -127,11 +129,12 @@ class StudyForm(forms.ModelForm):
         codes = {f: (get(f) or "").strip() for f in ("completion_code", "code_failed_attention", "code_no_consent")}
         for f, code in codes.items():
             data[f] = code
-            if code and not code.replace("-", "").replace("_", "").isalnum():
+            if code and not CODE_RE.fullmatch(code):
                 self.add_error(f, "Use letters, digits, '-' and '_' only.")
         if provider == Study.Provider.PROLIFIC:
-            for f, outcome in (("completion_code", "completed work"), ("code_failed_attention", "a failed attention "
-                               "check"), ("code_no_consent", "declined consent")):
+            outcomes = {"completion_code": "completed work", "code_failed_attention": "a failed attention check",
+                        "code_no_consent": "declined consent"}
+            for f, outcome in outcomes.items():
                 if not codes[f]:
                     self.add_error(f, f"Prolific studies need a completion code for {outcome}.")
             if not get("completion_redirect"):

@@ -10,12 +10,12 @@ from .helpers import clip_record, confirm, problems, snapshot, upload
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
 GOOD_CSV = (
-    "item_id,system,caption\n"
-    '000021,ground_truth,"a person walks forward, then turns left."\n'
-    "000021,tm2t_beam4,a person walks forward and turns.\n"
-    "000022,human,a person jumps twice.\n"
-    "000022,tm2t_beam4,someone jumps.\n"
-).encode()
+    b"item_id,system,caption\n"
+    b'000021,ground_truth,"a person walks forward, then turns left."\n'
+    b"000021,tm2t_beam4,a person walks forward and turns.\n"
+    b"000022,human,a person jumps twice.\n"
+    b"000022,tm2t_beam4,someone jumps.\n"
+)
 
 
 @pytest.fixture
@@ -75,8 +75,8 @@ def test_json_captions(rc, cap):
     doc = [{"item_id": "000021", "system": "ground_truth", "caption": "walks"},
            {"item_id": 22, "system": "x", "caption": "jumps"}]
     r = upload(rc, "cap", "c.json", json.dumps(doc).encode())
-    assert problems(r) == ["c.json entry 2: unknown item “22” (did you mean “000022”?): import its motion "
-                           "(<item_id>.npy) first or put it in the same zip"]
+    assert problems(r) == [("c.json entry 2: unknown item “22” (did you mean “000022”?): import its motion "
+                           "(<item_id>.npy) first or put it in the same zip")]
     doc[1]["item_id"] = "000022"
     r = upload(rc, "cap", "c.json", json.dumps(doc).encode())
     assert r.status_code == 200
@@ -124,8 +124,8 @@ def test_csv_errors_store_nothing(rc, cap, data, expected):
 def test_a_bad_row_blocks_the_good_ones(rc, cap):
     data = GOOD_CSV + b"000023,x,orphan\n"
     r = upload(rc, "cap", "captions.csv", data)
-    assert problems(r) == ["captions.csv row 6: unknown item “000023” (did you mean “000022”?): import its motion "
-                           "(<item_id>.npy) first or put it in the same zip"]
+    assert problems(r) == [("captions.csv row 6: unknown item “000023” (did you mean “000022”?): import its motion "
+                           "(<item_id>.npy) first or put it in the same zip")]
     assert Candidate.objects.count() == 0 and System.objects.count() == 0
 
 
@@ -149,8 +149,8 @@ def test_json_errors_store_nothing(rc, cap, doc, expected):
 
 def test_wrong_table_for_the_study_kind(rc, cap):
     r = upload(rc, "cap", "items.csv", b"item_id,text\n000021,a person walks\n")
-    assert problems(r) == ["items.csv row 1: missing columns system, caption; unknown column text. "
-                           "A caption table has the header: item_id,system,caption"]
+    assert problems(r) == [("items.csv row 1: missing columns system, caption; unknown column text. "
+                           "A caption table has the header: item_id,system,caption")]
 
 
 def test_empty_upload_is_a_form_error(rc, cap):

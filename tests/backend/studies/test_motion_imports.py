@@ -162,8 +162,8 @@ def test_zip_bomb_is_refused_before_unpacking(rc, mot, settings):
     assert len(bomb) < 20_000
     r = upload(rc, "mot", "bomb.zip", bomb)
     found = problems(r)
-    assert found == ["bomb.zip: unpacks to 1.1 MiB, more than the 0.8 MiB allowed (zip-bomb guard): split it into "
-                     "smaller zips"]
+    assert found == [("bomb.zip: unpacks to 1.1 MiB, more than the 0.8 MiB allowed (zip-bomb guard): split it into "
+                     "smaller zips")]
     one = zip_bytes({"d1__s.npy": b"\0" * 300_000})
     found = problems(upload(rc, "mot", "one.zip", one))
     assert found == ["one.zip: d1__s.npy: unpacks to 0.3 MiB; a file may have at most 0.2 MiB"]

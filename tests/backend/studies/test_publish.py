@@ -40,7 +40,7 @@ def test_publish_a_complete_study_then_close_it(rc, make_study):
     r = rc.post(reverse("studies:close", args=["ok"]), follow=True)
     study.refresh_from_db()
     assert study.status == "closed" and study.closed_at is not None
-    assert "Closed" in [str(m) for m in r.context["messages"]][0]
+    assert "Closed" in next(str(m) for m in r.context["messages"])
     # Neither can happen twice.
     assert publishing.close(study) == ["only a live study can be closed; this one is closed"]
     assert publishing.publish(study) == ["the study is closed; only draft or ready studies can be published"]
@@ -97,8 +97,8 @@ def test_engine_problems_refuse_and_roll_back(rc, make_study):
 def test_prolific_codes_are_required(rc, make_study):
     study = make_study(slug="pro", candidates_per_item=2, provider="prolific", completion_code="C1")
     fill(study)
-    assert publish(rc, study) == ["Not published: Prolific studies need a completion code per outcome; missing: "
-                                  "failed attention check, no consent."]
+    assert publish(rc, study) == [("Not published: Prolific studies need a completion code per outcome; missing: "
+                                  "failed attention check, no consent.")]
 
 
 def test_engine_missing_is_reported(rc, make_study, monkeypatch):
