@@ -28,7 +28,8 @@ export class Clock {
 
   position(now) {
     if (!this.playing) return this.anchorPos;
-    return this.anchorPos + ((now - this.anchorTime) / 1000) * this.fps * this.speed;
+    // a rAF timestamp can be older than the performance.now() the clock was anchored at
+    return this.anchorPos + (Math.max(0, now - this.anchorTime) / 1000) * this.fps * this.speed;
   }
 
   frame(now) {

@@ -77,6 +77,12 @@ describe("Clock", () => {
     expect(c.frame(6000)).toBe(0);
   });
 
+  it("never runs backwards for a timestamp older than the anchor", () => {
+    const c = new Clock({ fps: 20, nFrames: 50, playing: true, now: 1000 });
+    expect(c.tick(650)).toMatchObject({ frame: 0, from: 0, to: 0 });
+    expect(c.tick(1100).from).toBe(0);
+  });
+
   it("reports the positions passed between ticks", () => {
     const c = new Clock({ fps: 20, nFrames: 50, playing: true, now: 0 });
     c.tick(0);
