@@ -1,0 +1,333 @@
+"""TM2T motion→text: a post-LN encoder–decoder transformer from motion tokens to words.
+
+The official ``TransformerV2`` (jadore801120-style with TM2T's differences, see
+``../shared/notes/tm2t_reference.md`` §4): embeddings × √d_model plus a sinusoidal table that is a persistent
+buffer (``*.position_enc.positional_encoding``), no dropout after it and no final LayerNorm; attention
+projections with biases; LayerNorm eps 1e-6 after each residual; the output projection tied to the decoder's
+word embedding (both keys are in the state_dict). Masks as the official code: the source mask hides motion pad
+tokens only (sos/eos are attended), the target mask hides text pads and the future.
+
+The decoder also runs one token at a time with a key/value cache: the encoder memory is projected to keys and
+values once, and each step adds one row to the self-attention cache, so a caption of n words costs n decoder
+rows instead of n(n+1)/2. Because the model is causal and post-LN, the cached step gives the same logits as
+re-decoding the whole prefix (the official translator's way), which ``PrefixState`` keeps for comparison.
+
+The building blocks here (attention, layers, decoder, caches) are shared with text2motion_transformer.py.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+TEXT_SOS, TEXT_EOS, TEXT_UNK = 0, 1, 2  # fixed rows of the official vocabulary; pad is len(vocabulary)
+
+
+@dataclass(frozen=True)
+class MotionToTextConfig:
+    n_codes: int = 1024  # motion codebook size; source vocabulary = codes + sos, eos, pad
+    n_words: int = 4199  # text vocabulary size (sos 0, eos 1, unk 2, …); its pad id is n_words
+    d_model: int = 512
+    d_inner: int = 2048
+    n_head: int = 8
+    n_enc_layers: int = 4
+    n_dec_layers: int = 4
+    dropout: float = 0.1
+    n_src_position: int = 100  # motion tokens incl. sos/eos
+    n_trg_position: int = 50  # words incl. sos/eos
+
+    @classmethod
+    def paper(cls, dataset: str = "t2m") -> MotionToTextConfig:
+        """M2T_EL4_DL4_NH8_PS (HumanML3D) or M2T_EL3_DL3_NH8_PS (KIT-ML)."""
+        layers = {"t2m": 4, "kit": 3}[dataset]
+        return cls(n_enc_layers=layers, n_dec_layers=layers)
+
+    @classmethod
+    def demo(cls, dataset: str = "t2m", n_words: int = 4199) -> MotionToTextConfig:
+        return cls(n_codes=256, n_words=n_words, d_model=128, d_inner=256, n_head=4, n_enc_layers=2,
+                   n_dec_layers=2)
+
+    @property
+    def src_vocab(self) -> int:
+        return self.n_codes + 3
+
+    @property
+    def src_pad(self) -> int:
+        return self.n_codes + 2
+
+    @property
+    def trg_vocab(self) -> int:
+        return self.n_words + 1
+
+    @property
+    def trg_pad(self) -> int:
+        return self.n_words
+
+
+# --- building blocks ------------------------------------------------------------------------------------
+
+def sinusoid_table(n_position: int, d: int) -> torch.Tensor:
+    """pe[p, 2i] = sin(p / 10000^(2i/d)), pe[p, 2i+1] = cos(p / 10000^(2i/d))."""
+    pos = np.arange(n_position)[:, None]
+    angle = pos / np.power(10000, 2 * (np.arange(d) // 2) / d)[None, :]
+    angle[:, 0::2] = np.sin(angle[:, 0::2])
+    angle[:, 1::2] = np.cos(angle[:, 1::2])
+    return torch.tensor(angle, dtype=torch.float32)
+
+
+class PositionalEncoding(nn.Module):
+    def __init__(self, d: int, n_position: int):
+        super().__init__()
+        self.register_buffer("positional_encoding", sinusoid_table(n_position, d))  # persistent: official key
+
+    def forward(self, x: torch.Tensor, start: int = 0) -> torch.Tensor:
+        n = x.shape[1]
+        if start + n > self.positional_encoding.shape[0]:
+            raise ValueError(f"sequence of {start + n} positions; this model has {self.positional_encoding.shape[0]}")
+        return x + self.positional_encoding[start:start + n]
+
+
+class MultiHeadAttention(nn.Module):
+    def __init__(self, d_model: int, n_head: int, dropout: float):
+        super().__init__()
+        self.n_head, self.d_k = n_head, d_model // n_head
+        self.w_qs = nn.Linear(d_model, d_model)
+        self.w_ks = nn.Linear(d_model, d_model)
+        self.w_vs = nn.Linear(d_model, d_model)
+        self.fc = nn.Linear(d_model, d_model)
+        self.dropout = nn.Dropout(dropout)
+        self.layer_norm = nn.LayerNorm(d_model, eps=1e-6)
+
+    def heads(self, x: torch.Tensor, w: nn.Linear) -> torch.Tensor:
+        """(B, L, d) → (B, H, L, d_k)."""
+        return w(x).view(x.shape[0], x.shape[1], self.n_head, self.d_k).transpose(1, 2)
+
+    def project_kv(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.heads(x, self.w_ks), self.heads(x, self.w_vs)
+
+    def attend(self, x: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None,
+               group: int = 1) -> torch.Tensor:
+        """Queries from x (B·group, L, d) over keys/values (B, H, S, d_k); ``group`` rows of x share one row
+        of k/v (the beams of one clip), taking turns as extra query positions. Returns LN(x + fc(·))."""
+        b, length, d = x.shape
+        q = self.heads(x, self.w_qs)  # (B·g, H, L, d_k)
+        if group > 1:
+            q = q.view(b // group, group, self.n_head, length, self.d_k).transpose(1, 2)
+            q = q.reshape(b // group, self.n_head, group * length, self.d_k)
+        scores = torch.matmul(q / math.sqrt(self.d_k), k.transpose(-2, -1))
+        if mask is not None:
+            scores = scores.masked_fill(mask == 0, -1e9)
+        out = torch.matmul(self.dropout(F.softmax(scores, dim=-1)), v)
+        if group > 1:
+            out = out.view(b // group, self.n_head, group, length, self.d_k).transpose(1, 2)
+        out = out.reshape(b, self.n_head, length, self.d_k).transpose(1, 2).reshape(b, length, d)
+        return self.layer_norm(self.dropout(self.fc(out)) + x)
+
+    def forward(self, q: torch.Tensor, kv: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """mask: (B, 1 or L_q, L_k), 0 where attention is not allowed."""
+        k, v = self.project_kv(kv)
+        return self.attend(q, k, v, None if mask is None else mask.unsqueeze(1))
+
+
+class PositionwiseFeedForward(nn.Module):
+    def __init__(self, d_model: int, d_inner: int, dropout: float):
+        super().__init__()
+        self.w_1 = nn.Linear(d_model, d_inner)
+        self.w_2 = nn.Linear(d_inner, d_model)
+        self.layer_norm = nn.LayerNorm(d_model, eps=1e-6)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layer_norm(self.dropout(self.w_2(F.relu(self.w_1(x)))) + x)
+
+
+class EncoderLayer(nn.Module):
+    def __init__(self, d_model: int, d_inner: int, n_head: int, dropout: float):
+        super().__init__()
+        self.slf_attn = MultiHeadAttention(d_model, n_head, dropout)
+        self.pos_ffn = PositionwiseFeedForward(d_model, d_inner, dropout)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return self.pos_ffn(self.slf_attn(x, x, mask))
+
+
+class DecoderLayer(nn.Module):
+    def __init__(self, d_model: int, d_inner: int, n_head: int, dropout: float):
+        super().__init__()
+        self.slf_attn = MultiHeadAttention(d_model, n_head, dropout)
+        self.enc_attn = MultiHeadAttention(d_model, n_head, dropout)
+        self.pos_ffn = PositionwiseFeedForward(d_model, d_inner, dropout)
+
+    def forward(self, x, trg_mask, memory, src_mask):
+        return self.pos_ffn(self.enc_attn(self.slf_attn(x, x, trg_mask), memory, src_mask))
+
+
+def pad_mask(seq: torch.Tensor, pad: int) -> torch.Tensor:
+    """(B, L) → (B, 1, L): True where seq is not pad."""
+    return (seq != pad).unsqueeze(-2)
+
+
+def subsequent_mask(seq: torch.Tensor) -> torch.Tensor:
+    """(B, L) → (1, L, L) lower-triangular."""
+    n = seq.shape[1]
+    return torch.tril(torch.ones(1, n, n, dtype=torch.bool, device=seq.device))
+
+
+@dataclass
+class KVCache:
+    """Decoder state for one-token steps. ``mem`` holds, per layer, the encoder memory projected to enc-attn
+    keys/values (B_mem, H, S, d_k) once; ``slf`` the self-attention keys/values of the tokens fed so far
+    (B_mem·group, H, t, d_k). ``group`` decoder rows (beams) share one memory row."""
+    mem: list[tuple[torch.Tensor, torch.Tensor]]
+    src_mask: torch.Tensor  # (B_mem, 1, 1, S)
+    group: int = 1
+    slf: list[tuple[torch.Tensor, torch.Tensor]] = field(default_factory=list)
+    length: int = 0
+
+    def select(self, rows: torch.Tensor, memory_rows: torch.Tensor | None = None, group: int | None = None):
+        """Keep/reorder decoder ``rows``. With one decoder row per memory row the memory rows follow; otherwise
+        ``memory_rows`` says which memory rows stay (beam search drops finished clips) and ``group`` sets the
+        new decoder rows per memory row (beam search widens 1 → beam after its first step)."""
+        mem, mask = self.mem, self.src_mask
+        if memory_rows is None and self.group == 1 and group in (None, 1):
+            memory_rows = rows
+        if memory_rows is not None:
+            mem = [(k.index_select(0, memory_rows), v.index_select(0, memory_rows)) for k, v in mem]
+            mask = mask.index_select(0, memory_rows)
+        slf = [(k.index_select(0, rows), v.index_select(0, rows)) for k, v in self.slf]
+        return KVCache(mem, mask, self.group if group is None else group, slf, self.length)
+
+
+@dataclass
+class PrefixState:
+    """The official translator's decoding: keep the token prefix and re-decode all of it at every step (the
+    encoder memory re-projected each time). Gives the same logits as KVCache; kept for tests and the bench."""
+    memory: torch.Tensor  # (B_mem, S, d)
+    src_mask: torch.Tensor  # (B_mem, 1, S)
+    group: int = 1
+    prefix: torch.Tensor | None = None  # (B_mem·group, t)
+
+    @property
+    def length(self) -> int:
+        return 0 if self.prefix is None else self.prefix.shape[1]
+
+    def select(self, rows: torch.Tensor, memory_rows: torch.Tensor | None = None, group: int | None = None):
+        """As KVCache.select."""
+        memory, mask = self.memory, self.src_mask
+        if memory_rows is None and self.group == 1 and group in (None, 1):
+            memory_rows = rows
+        if memory_rows is not None:
+            memory, mask = memory.index_select(0, memory_rows), mask.index_select(0, memory_rows)
+        prefix = None if self.prefix is None else self.prefix.index_select(0, rows)
+        return PrefixState(memory, mask, self.group if group is None else group, prefix)
+
+
+class Decoder(nn.Module):
+    def __init__(self, n_vocab: int, pad: int, d_model: int, d_inner: int, n_head: int, n_layers: int,
+                 n_position: int, dropout: float):
+        super().__init__()
+        self.d_model = d_model
+        self.trg_word_emb = nn.Embedding(n_vocab, d_model, padding_idx=pad)
+        self.position_enc = PositionalEncoding(d_model, n_position)
+        self.layer_stack = nn.ModuleList(
+            [DecoderLayer(d_model, d_inner, n_head, dropout) for _ in range(n_layers)])
+
+    def embed(self, tokens: torch.Tensor, start: int = 0) -> torch.Tensor:
+        return self.position_enc(self.trg_word_emb(tokens) * self.d_model ** 0.5, start)
+
+    def forward(self, trg, trg_mask, memory, src_mask):
+        x = self.embed(trg)
+        for layer in self.layer_stack:
+            x = layer(x, trg_mask, memory, src_mask)
+        return x
+
+    def start(self, memory: torch.Tensor, src_mask: torch.Tensor, cached: bool = True) -> KVCache | PrefixState:
+        """Decoding state for encoder memory (B, S, d) and src_mask (B, 1, S): with ``cached`` the memory is
+        projected to every layer's keys/values once."""
+        if not cached:
+            return PrefixState(memory, src_mask)
+        return KVCache([layer.enc_attn.project_kv(memory) for layer in self.layer_stack], src_mask.unsqueeze(1))
+
+    def step(self, tokens: torch.Tensor, state: KVCache | PrefixState) -> torch.Tensor:
+        """Feed one token per row (B,) at position state.length; updates the state; returns (B, d)."""
+        if isinstance(state, PrefixState):
+            return self._step_uncached(tokens, state)
+        cache = state
+        x = self.embed(tokens[:, None], cache.length)
+        new_slf = []
+        for i, layer in enumerate(self.layer_stack):
+            k, v = layer.slf_attn.project_kv(x)
+            if cache.slf:
+                k, v = torch.cat([cache.slf[i][0], k], 2), torch.cat([cache.slf[i][1], v], 2)
+            new_slf.append((k, v))
+            x = layer.slf_attn.attend(x, k, v, None)  # every cached position is a real earlier token
+            mk, mv = cache.mem[i]
+            x = layer.enc_attn.attend(x, mk, mv, cache.src_mask, cache.group)
+            x = layer.pos_ffn(x)
+        cache.slf, cache.length = new_slf, cache.length + 1
+        return x[:, 0]
+
+    def _step_uncached(self, tokens: torch.Tensor, state: PrefixState) -> torch.Tensor:
+        """The official way: append the token and run the decoder over the whole prefix."""
+        state.prefix = tokens[:, None] if state.prefix is None else torch.cat([state.prefix, tokens[:, None]], 1)
+        memory = state.memory.repeat_interleave(state.group, 0)
+        src_mask = state.src_mask.repeat_interleave(state.group, 0)
+        # the translator masks only the future: the prefix never holds a pad token
+        return self.forward(state.prefix, subsequent_mask(state.prefix), memory, src_mask)[:, -1]
+
+
+def init_xavier(model: nn.Module) -> None:
+    """The official initialisation: xavier-uniform for every matrix (embeddings included)."""
+    for p in model.parameters():
+        if p.dim() > 1:
+            nn.init.xavier_uniform_(p)
+
+
+# --- the model ------------------------------------------------------------------------------------------
+
+class Encoder(nn.Module):
+    def __init__(self, cfg: MotionToTextConfig):
+        super().__init__()
+        self.d_model = cfg.d_model
+        self.src_word_emb = nn.Embedding(cfg.src_vocab, cfg.d_model, padding_idx=cfg.src_pad)
+        self.position_enc = PositionalEncoding(cfg.d_model, cfg.n_src_position)
+        self.layer_stack = nn.ModuleList([EncoderLayer(cfg.d_model, cfg.d_inner, cfg.n_head, cfg.dropout)
+                                          for _ in range(cfg.n_enc_layers)])
+
+    def forward(self, src: torch.Tensor, src_mask: torch.Tensor) -> torch.Tensor:
+        x = self.position_enc(self.src_word_emb(src) * self.d_model ** 0.5)
+        for layer in self.layer_stack:
+            x = layer(x, src_mask)
+        return x
+
+
+class MotionToText(nn.Module):
+    def __init__(self, cfg: MotionToTextConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = Encoder(cfg)
+        self.decoder = Decoder(cfg.trg_vocab, cfg.trg_pad, cfg.d_model, cfg.d_inner, cfg.n_head, cfg.n_dec_layers,
+                               cfg.n_trg_position, cfg.dropout)
+        self.trg_word_prj = nn.Linear(cfg.d_model, cfg.trg_vocab, bias=False)
+        init_xavier(self)
+        self.trg_word_prj.weight = self.decoder.trg_word_emb.weight
+
+    def forward(self, src: torch.Tensor, trg: torch.Tensor) -> torch.Tensor:
+        """Teacher-forced logits (B, L_trg, trg_vocab) for motion ids src (B, S) (sos … eos, pad) and word ids
+        trg (B, L_trg) (sos …, pad)."""
+        src_mask = pad_mask(src, self.cfg.src_pad)
+        trg_mask = pad_mask(trg, self.cfg.trg_pad) & subsequent_mask(trg)
+        return self.trg_word_prj(self.decoder(trg, trg_mask, self.encoder(src, src_mask), src_mask))
+
+    # one-token decoding (decoding.py drives these)
+    def start(self, src: torch.Tensor, cached: bool = True) -> KVCache | PrefixState:
+        src_mask = pad_mask(src, self.cfg.src_pad)
+        return self.decoder.start(self.encoder(src, src_mask), src_mask, cached)
+
+    def step(self, tokens: torch.Tensor, state: KVCache | PrefixState) -> torch.Tensor:
+        """Logits (B, trg_vocab) of the next word after feeding ``tokens`` (B,)."""
+        return self.trg_word_prj(self.decoder.step(tokens, state))
