@@ -577,6 +577,21 @@ def build_plan(study: Study, filename: str, data: bytes) -> ImportPlan:
     return builder.finish()
 
 
+class ImportProblems(Exception):
+    def __init__(self, problems: list[Problem]):
+        self.problems = problems
+        super().__init__("; ".join(str(p) for p in problems))
+
+
+def import_now(study: Study, filename: str, data: bytes) -> dict:
+    """Parse and apply in one go (management commands, seeding): raises ImportProblems, storing nothing,
+    when the file has any problem. Returns the counts created."""
+    plan = build_plan(study, filename, data)
+    if not plan.ok:
+        raise ImportProblems(plan.problems)
+    return apply_plan(plan)
+
+
 # --- applying --------------------------------------------------------------------------------------------
 def _store_clip(clip: Clip, saved: list) -> MotionClip:
     # Stored names are opaque (a random uid): media URLs must not leak system or file names.

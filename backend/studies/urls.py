@@ -10,6 +10,7 @@ urlpatterns = [
     path("<slug:slug>/edit/", views.study_edit, name="edit"),
     path("<slug:slug>/publish/", views.study_publish, name="publish"),
     path("<slug:slug>/close/", views.study_close, name="close"),
+    path("<slug:slug>/gold/", views.study_gold, name="gold"),
     path("<slug:slug>/import/", views.study_import, name="import"),
     path("<slug:slug>/import/confirm/", views.study_import_confirm, name="import_confirm"),
     path("<slug:slug>/progress/", views.study_progress_page, name="progress"),

@@ -114,6 +114,7 @@ def study_detail(request, slug):
         "can_publish": can_publish,
         "can_import": can_publish,
         "preview_url": f"/r/{study.slug}/?preview=1",
+        "review_url": f"/studies/{study.slug}/work/",
         "results_url": f"/results/{study.slug}/",
     })
 
@@ -128,6 +129,29 @@ def study_publish(request, slug):
     else:
         messages.success(request, "The study is live: raters can start now.")
     return redirect("studies:detail", slug=slug)
+
+
+@require_POST
+@researcher_required
+def study_gold(request, slug):
+    """Mark the gold items (the qualification quiz) among the items listed on one page of the study page."""
+    study = get_object_or_404(Study, slug=slug)
+    if study.status not in (Study.Status.DRAFT, Study.Status.READY):
+        messages.error(request, "Gold items can only change before the study is published.")
+        return redirect("studies:detail", slug=slug)
+    try:
+        listed = {int(x) for x in request.POST.getlist("listed")}
+        gold = {int(x) for x in request.POST.getlist("gold")}
+    except ValueError:
+        messages.error(request, "That form was not filled in by this page.")
+        return redirect("studies:detail", slug=slug)
+    items = Item.objects.filter(study=study, check_kind="", pk__in=listed)
+    items.filter(pk__in=gold & listed).update(is_gold=True)
+    items.exclude(pk__in=gold).update(is_gold=False)
+    n = Item.objects.filter(study=study, is_gold=True).count()
+    messages.success(request, f"Saved: {n} gold item(s) for the qualification quiz.")
+    page = request.POST.get("page", "")
+    return redirect(reverse("studies:detail", args=[slug]) + (f"?page={page}" if page.isdigit() else ""))
 
 
 @require_POST

@@ -214,3 +214,32 @@ def test_oversized_motion_upload(rc, cap, settings):
     r = upload(rc, "cap", "big.npy", data)
     assert r.status_code == 400 and "MAX_UPLOAD_BYTES" in r.context["form"].errors["file"][0]
     assert MotionClip.objects.count() == 0
+
+
+def test_kit_features_become_kit_joints(rc, cap):
+    from worker.motion.features import joints_to_features
+    from worker.motion.skeleton import KIT
+
+    feats = joints_to_features(fk_joints(30, n_joints=21), KIT)
+    assert feats.shape[1] == 251
+    r = upload(rc, "cap", "k2.npy", npy_bytes(feats.astype(np.float32)))
+    assert r.status_code == 200, problems(r)
+    assert "251-dim features → joints" in r.content.decode()
+    confirm(rc, "cap", r)
+    clip = MotionClip.objects.get()
+    assert (clip.n_joints, clip.fps, clip.n_frames) == (21, 12.5, 29)
+    # Features are canonical (floor, facing), so compare what survives: the motion's bone lengths.
+    got, src = stored_joints(clip), fk_joints(30, n_joints=21)
+    parents = KIT.parents[1:]
+    bones = lambda j: np.linalg.norm(j[:, 1:] - j[:, parents], axis=-1)
+    np.testing.assert_allclose(bones(got).mean(0), bones(src).mean(0), atol=0.02)
+
+
+def test_import_now_for_scripts(cap):
+    from backend.studies.imports import ImportProblems, import_now
+
+    counts = import_now(cap, "000021.npy", npy_bytes(fk_joints(10)))
+    assert counts["items"] == 1 and Item.objects.count() == 1
+    with pytest.raises(ImportProblems, match="already has a motion"):
+        import_now(cap, "000021.npy", npy_bytes(fk_joints(10)))
+    assert MotionClip.objects.count() == 1

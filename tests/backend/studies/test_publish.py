@@ -135,3 +135,28 @@ def test_builtin_systems_are_listed(rc, make_study):
                           decoding={"beam": 4})
     html = rc.get(reverse("studies:detail", args=["b"])).content.decode()
     assert "TM2T beam 4" in html and "tm2t_t2m" in html and "motion → text" in html
+
+
+def test_gold_items_are_marked_on_the_study_page(rc, make_study):
+    study = make_study(slug="gold", candidates_per_item=2)
+    fill(study, n_items=3)
+    i0, i1, i2 = Item.objects.order_by("id")
+    i2.is_gold = True
+    i2.save()
+    r = rc.post(reverse("studies:gold", args=["gold"]),
+                {"listed": [i0.pk, i1.pk, i2.pk], "gold": [i0.pk, i1.pk], "page": "1"}, follow=True)
+    assert "Saved: 2 gold item(s)" in next(str(m) for m in r.context["messages"])
+    assert set(Item.objects.filter(is_gold=True)) == {i0, i1}
+    # Items of another study cannot be touched through this one.
+    other = make_study(slug="other")
+    foreign = Item.objects.create(study=other, external_id="f", text="x")
+    rc.post(reverse("studies:gold", args=["gold"]), {"listed": [foreign.pk], "gold": [foreign.pk]})
+    foreign.refresh_from_db()
+    assert not foreign.is_gold
+    r = rc.post(reverse("studies:gold", args=["gold"]), {"listed": ["x"]}, follow=True)
+    assert any("not filled in by this page" in str(m) for m in r.context["messages"])
+    study.status = "live"
+    study.save()
+    rc.post(reverse("studies:gold", args=["gold"]), {"listed": [i0.pk], "gold": []})
+    i0.refresh_from_db()
+    assert i0.is_gold
