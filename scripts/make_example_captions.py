@@ -5,8 +5,9 @@ example study has a known best (ground truth) and known failure modes to rank:
 
   ground_truth       the clip's first caption
   paraphrase         its second caption (another reference from the grammar)
-  first_part_only    the third caption cut at its first "then"/"after that" (misses later actions)
-  left_right_swapped the third caption with left/right (or forward/backward) swapped
+  first_part_only    a grammar caption of the clip's first action only (misses any later actions)
+  wrong_detail       the third caption with one detail swapped: left/right, forward/backward, a body part
+                     or a count (a near-miss that only careful raters catch)
   other_clip         the first caption of the next clip (a retrieval system that picked the wrong clip)
   generic            one constant caption for every clip (a mode-collapsed captioner)
 
@@ -21,22 +22,34 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 from worker.motion.synth import make_clip  # noqa: E402
+from worker.motion.synth.captions import describe  # noqa: E402
 
-SWAPS = [("left", "right"), ("forward", "backward"), ("forwards", "backwards"), ("ahead", "back")]
-
-
-def swap_directions(text: str) -> str:
-    table = {}
-    for a, b in SWAPS:
-        table[a], table[b] = b, a
-    pattern = re.compile(r"\b(" + "|".join(map(re.escape, table)) + r")\b")
-    return pattern.sub(lambda m: table[m.group(1)], text)
+SWAPS = [
+    [("left", "right"), ("forward", "backward"), ("forwards", "backwards")],
+    [("hands", "feet"), ("hand", "foot"), ("arms", "legs"), ("arm", "leg")],
+    [("two", "four"), ("three", "five"), ("six", "eight"), ("once", "twice")],
+]
 
 
-def first_part(text: str) -> str:
-    head = re.split(r",? (?:and then|then|after that|before|afterwards)\b", text, maxsplit=1)[0]
-    return head.strip(" ,.")
+def swap_detail(text: str) -> str:
+    """Swap the first kind of detail the caption has (directions first, then body parts, then counts)."""
+    for group in SWAPS:
+        table = {}
+        for a, b in group:
+            table[a], table[b] = b, a
+        pattern = re.compile(r"\b(" + "|".join(map(re.escape, table)) + r")\b")
+        swapped = pattern.sub(lambda m: table[m.group(1)], text)
+        if swapped != text:
+            return swapped
+    return text + " while crouching"
+
+
+def first_part(clip) -> str:
+    rng = np.random.default_rng(10_000 + clip.seed)
+    return describe(clip.primitives[:1], rng, 1)[0][0]
 
 
 def main():
@@ -51,13 +64,11 @@ def main():
         w.writerow(["item_id", "system", "caption"])
         for i, clip in enumerate(clips):
             item = f"synth_{i}"
-            third = clip.captions[2]
-            swapped = swap_directions(third)
             rows = {
                 "ground_truth": clip.captions[0],
                 "paraphrase": clip.captions[1],
-                "first_part_only": first_part(third),
-                "left_right_swapped": swapped if swapped != third else swap_directions(clip.captions[1]) + " slowly",
+                "first_part_only": first_part(clip),
+                "wrong_detail": swap_detail(clip.captions[2]),
                 "other_clip": clips[(i + 1) % len(clips)].captions[0],
                 "generic": "a person stands and moves their arms",
             }

@@ -14,7 +14,7 @@ from django.contrib.auth import get_user_model
 from django.core.management.base import BaseCommand, CommandError
 from django.db import transaction
 
-from backend.studies.imports import apply_plan, build_plan
+from backend.studies.imports import ImportProblems, import_now
 from backend.studies.models import Study
 from backend.studies.publishing import publish
 
@@ -88,10 +88,10 @@ class Command(BaseCommand):
             seed=2022,
         )
         for filename, data in (("demo_motions.zip", motions_zip(item_ids)), (EXAMPLE_CAPTIONS.name, EXAMPLE_CAPTIONS.read_bytes())):
-            plan = build_plan(study, filename, data)
-            if not plan.ok:
-                raise CommandError(f"example import {filename} failed: " + "; ".join(map(str, plan.problems)))
-            apply_plan(plan)
+            try:
+                import_now(study, filename, data)
+            except ImportProblems as e:
+                raise CommandError(f"example import {filename} failed: {e}") from e
         problems = publish(study)
         if problems:
             raise CommandError("example study could not be published: " + "; ".join(problems))
