@@ -8,13 +8,44 @@ export const STYLE = data.style;
 export const SKELETONS = data.skeletons;
 const DEG = Math.PI / 180;
 
-export function webglAvailable() {
+let gpu = null;
+/** {webgl2, software}: software renderers (SwiftShader, llvmpipe) get no MSAA, which costs them most. */
+export function gpuInfo() {
+  if (gpu) return gpu;
+  gpu = { webgl2: false, software: false };
   try {
-    const c = document.createElement("canvas");
-    return !!(window.WebGL2RenderingContext && c.getContext("webgl2"));
+    const gl = window.WebGL2RenderingContext && document.createElement("canvas").getContext("webgl2");
+    if (gl) {
+      const ext = gl.getExtension("WEBGL_debug_renderer_info");
+      const name = String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+      gpu = { webgl2: true, software: /swiftshader|llvmpipe|software/i.test(name), renderer: name };
+      gl.getExtension("WEBGL_lose_context")?.loseContext();
+    }
   } catch {
-    return false;
+    // no WebGL at all
   }
+  return gpu;
+}
+
+export function webglAvailable() {
+  return gpuInfo().webgl2;
+}
+
+let blobTexture = null;
+function softShadowTexture() {
+  // a radial falloff: overlapping blobs under the joints and bones make a soft contact shadow
+  if (blobTexture) return blobTexture;
+  const c = document.createElement("canvas");
+  c.width = c.height = 64;
+  const g = c.getContext("2d");
+  const grad = g.createRadialGradient(32, 32, 0, 32, 32, 32);
+  grad.addColorStop(0, "rgba(0,0,0,1)");
+  grad.addColorStop(0.5, "rgba(0,0,0,0.45)");
+  grad.addColorStop(1, "rgba(0,0,0,0)");
+  g.fillStyle = grad;
+  g.fillRect(0, 0, 64, 64);
+  blobTexture = new THREE.CanvasTexture(c);
+  return blobTexture;
 }
 
 /** Bones for a clip: the skeleton's table, or (custom skeletons) none, only joints. */
@@ -123,10 +154,8 @@ export class SkeletonView {
     this.canvas = document.createElement("canvas");
     this.canvas.className = "mp-canvas";
     host.appendChild(this.canvas);
-    this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: true });
+    this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: !gpuInfo().software });
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
-    this.renderer.shadowMap.enabled = true;
-    this.renderer.shadowMap.type = THREE.PCFShadowMap;
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(STYLE.background);
     this.camera = new THREE.PerspectiveCamera(STYLE.fov_deg, 4 / 3, 0.05, 500);
@@ -138,10 +167,6 @@ export class SkeletonView {
     const s = this.scene;
     s.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 1.6));
     const sun = new THREE.DirectionalLight(0xffffff, 1.8);
-    sun.castShadow = true;
-    sun.shadow.mapSize.set(1024, 1024);
-    sun.shadow.radius = 4;
-    sun.shadow.bias = -0.0005;
     this.sun = sun;
     s.add(sun, sun.target);
 
@@ -153,7 +178,6 @@ export class SkeletonView {
     );
     ground.rotation.x = -Math.PI / 2;
     ground.position.set(cx, this.floor, cz);
-    ground.receiveShadow = true;
     s.add(ground);
     const grid = new THREE.GridHelper(size * 2, Math.round((size * 2) / 0.5), STYLE.grid, STYLE.grid);
     grid.position.set(cx, this.floor + 0.001, cz);
@@ -168,8 +192,15 @@ export class SkeletonView {
     this.boneMesh = new THREE.InstancedMesh(new THREE.CylinderGeometry(1, 1, 1, 12), material, Math.max(1, this.bones.length));
     this.boneMesh.count = this.bones.length;
     this.bones.forEach(([, , side], b) => this.boneMesh.setColorAt(b, colour(side)));
-    for (const m of [this.joints, this.boneMesh]) {
-      m.castShadow = true;
+    // soft shadow: a blurred blob on the ground under every joint and bone middle (a shadow map
+    // costs a software renderer more than the whole rest of the frame)
+    const blobGeom = new THREE.PlaneGeometry(1, 1).rotateX(-Math.PI / 2);
+    const blobMat = new THREE.MeshBasicMaterial({
+      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 4, depthWrite: false, color: 0x000000,
+    });
+    this.blobs = new THREE.InstancedMesh(blobGeom, blobMat, this.nJ + this.bones.length);
+    this.blobs.renderOrder = 1;
+    for (const m of [this.joints, this.boneMesh, this.blobs]) {
       m.frustumCulled = false;
       m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
       s.add(m);
@@ -215,9 +246,30 @@ export class SkeletonView {
       m.compose(pa.add(pb).multiplyScalar(0.5), q, new THREE.Vector3(br, Math.max(len, 1e-6), br));
       this.boneMesh.setMatrixAt(i, m);
     });
+    this.placeShadow(f);
     this.joints.instanceMatrix.needsUpdate = true;
     this.boneMesh.instanceMatrix.needsUpdate = true;
+    this.blobs.instanceMatrix.needsUpdate = true;
     return true;
+  }
+
+  placeShadow(f) {
+    const m = new THREE.Matrix4();
+    const q = new THREE.Quaternion();
+    const put = (i, x, y, z) => {
+      const h = Math.max(0, y - this.floor);
+      const size = 0.22 + 0.3 * Math.min(h, 1.8); // higher parts cast wider, fainter blobs
+      m.compose(new THREE.Vector3(x, this.floor + 0.002, z), q, new THREE.Vector3(size, 1, size));
+      this.blobs.setMatrixAt(i, m);
+    };
+    for (let j = 0; j < this.nJ; j++) {
+      const p = this.jointAt(f, j);
+      put(j, p.x, p.y, p.z);
+    }
+    this.bones.forEach(([a, b], i) => {
+      const p = this.jointAt(f, a).add(this.jointAt(f, b)).multiplyScalar(0.5);
+      put(this.nJ + i, p.x, p.y, p.z);
+    });
   }
 
   /** Displayed (instance) position of joint j: what is on screen, for tests. */
@@ -238,16 +290,11 @@ export class SkeletonView {
     const dir = [ce * Math.sin(v.azimuth), Math.sin(v.elevation), ce * Math.cos(v.azimuth)];
     const half = v.follow ? [1.1, Math.max(1, this.half[1]), 1.1] : this.half;
     const dist = fitDistance(half, dir, (this.camera.fov * DEG) / 2, this.camera.aspect) * 1.04 * v.zoom;
-    const radius = Math.hypot(...half);
     this.camera.position.set(target.x + dist * dir[0], target.y + dist * dir[1], target.z + dist * dir[2]);
     this.camera.lookAt(target);
     this.camera.near = Math.max(0.02, dist / 100);
     this.camera.far = dist * 10 + 50;
     this.camera.updateProjectionMatrix();
-    // keep the shadow camera around what is visible
-    const sr = Math.max(2, radius * 1.5);
-    Object.assign(this.sun.shadow.camera, { left: -sr, right: sr, top: sr, bottom: -sr, near: 0.1, far: 40 });
-    this.sun.shadow.camera.updateProjectionMatrix();
     this.sun.position.set(target.x + 3, target.y + 8, target.z + 4);
     this.sun.target.position.copy(target);
     this.trace.visible = v.trace;
