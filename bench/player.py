@@ -1,0 +1,105 @@
+"""Player benchmark in headless Chromium (WebGL on SwiftShader, no GPU), plus the clip-size figures.
+
+    .venv/bin/python bench/player.py [--seconds 6]
+
+Needs the built bundle (npm run build). Prints the achieved display rate (rAF ticks/s) and drawn
+frames/s for 1 player and for a 6-player synchronised grid, as ratios against a blank page's rAF rate
+measured in the same run, whether the clock kept the clip's 20 fps, and the .mclip size against JSON.
+"""
+import argparse
+import gzip
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from worker.motion import clip_format  # noqa: E402
+from worker.render.synthetic import walking_figure  # noqa: E402
+
+BUILD = ROOT / "backend" / "static" / "frontend"
+ORIGIN = "http://bench.test"
+ARGS = ["--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+
+
+def sizes() -> dict:
+    joints = walking_figure("humanml3d", 196, speed=0.6)
+    binary = clip_format.encode(joints, "humanml3d", 20)
+    as_json = json.dumps(joints.astype(float).tolist()).encode()
+    as_json_mm = json.dumps(joints.astype(float).round(3).tolist()).encode()
+    return {"binary": len(binary), "json": len(as_json), "json_mm": len(as_json_mm),
+            "binary_gz": len(gzip.compress(binary)), "json_gz": len(gzip.compress(as_json)),
+            "json_mm_gz": len(gzip.compress(as_json_mm))}
+
+
+def page_html(body: str) -> str:
+    return (f'<!doctype html><html><head><meta charset="utf-8"></head><body style="margin:0;width:960px">{body}'
+            f'<script type="module" src="/static/frontend/rater.js"></script></body></html>')
+
+
+def measure(pw, body: str, seconds: float, n_players: int) -> dict:
+    clip = clip_format.encode(walking_figure("humanml3d", 2000, speed=0.6), "humanml3d", 20)
+    browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+    try:
+        page = browser.new_page(viewport={"width": 960, "height": 720})
+
+        def handle(route):
+            path = route.request.url[len(ORIGIN):]
+            if path.startswith("/static/frontend/"):
+                return route.fulfill(path=str(BUILD / path.rsplit("/", 1)[1]), content_type="text/javascript")
+            if path.endswith(".mclip"):
+                return route.fulfill(body=clip, content_type=clip_format.MEDIA_TYPE)
+            return route.fulfill(body=page_html(body), content_type="text/html")
+
+        page.route(f"{ORIGIN}/**", handle)
+        page.goto(f"{ORIGIN}/page")
+        if n_players:
+            page.wait_for_function(f"window.__motionPlayers?.length === {n_players} && "
+                                   "__motionPlayers.every(p => p.state.ready)", timeout=30000)
+        page.wait_for_timeout(1500)  # shader compile and first frames
+        result = page.evaluate("""async (seconds) => {
+            const p = window.__motionPlayers?.[0];
+            let rafs = 0, t0 = performance.now();
+            const f0 = p ? p.frame : 0, r0 = p ? p.state.renders : 0;
+            await new Promise((done) => { const step = (t) => { rafs++; if (t - t0 < seconds * 1000) requestAnimationFrame(step); else done(); }; requestAnimationFrame(step); });
+            const dt = (performance.now() - t0) / 1000;
+            return { raf_per_s: rafs / dt, drawn_per_s: p ? (p.state.renders - r0) / dt : 0,
+                     clip_frames_per_s: p ? (p.frame - f0) / dt : 0,
+                     spread: p ? Math.max(...__motionPlayers.map(q => q.frame)) - Math.min(...__motionPlayers.map(q => q.frame)) : 0 };
+        }""", seconds)
+        return result
+    finally:
+        browser.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=6.0)
+    args = ap.parse_args()
+    s = sizes()
+    print("clip size, 196-frame HumanML3D clip (22 joints):")
+    print(f"  .mclip binary      {s['binary']:>8,} B   (gzip {s['binary_gz']:,} B)")
+    print(f"  JSON, float repr   {s['json']:>8,} B   (gzip {s['json_gz']:,} B)   binary/JSON = {s['binary'] / s['json']:.3f}")
+    print(f"  JSON, rounded mm   {s['json_mm']:>8,} B   (gzip {s['json_mm_gz']:,} B)   binary/JSON = {s['binary'] / s['json_mm']:.3f}")
+    if not (BUILD / "rater.js").exists():
+        sys.exit("backend/static/frontend/rater.js is missing: run `npm run build` in frontend/ first")
+    from playwright.sync_api import sync_playwright
+
+    one = '<div style="width:640px"><div class="motion-player" data-clip-url="/c.mclip"></div></div>'
+    grid = '<div class="motion-grid" data-sync>' + "".join(
+        f'<div class="motion-player" data-label="{k}" data-clip-url="/c.mclip"></div>' for k in range(6)) + "</div>"
+    with sync_playwright() as pw:
+        blank = measure(pw, "<p>blank</p>", args.seconds, 0)
+        single = measure(pw, one, args.seconds, 1)
+        six = measure(pw, grid, args.seconds, 6)
+    base = blank["raf_per_s"]
+    print(f"headless Chromium, SwiftShader WebGL, {args.seconds:g} s each; baseline: blank page rAF {base:.1f}/s")
+    for name, r in (("1 player (640x480)", single), ("6 synced players (~300x225 each)", six)):
+        print(f"  {name:<34} rAF {r['raf_per_s']:5.1f}/s ({r['raf_per_s'] / base:.2f}x baseline), "
+              f"drawn {r['drawn_per_s']:5.1f} frames/s, clock {r['clip_frames_per_s']:5.2f} clip frames/s "
+              f"(target 20), spread {r['spread']} frame(s)")
+
+
+if __name__ == "__main__":
+    main()
