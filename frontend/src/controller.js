@@ -3,7 +3,7 @@
 import { decodeClip, ClipError } from "./clipformat.js";
 import { Clock, SPEEDS } from "./clock.js";
 import { pageRecorder } from "./events.js";
-import { SkeletonView, ViewState, webglAvailable, clipBounds, frameHalfFor, defaultAzimuth } from "./view.js";
+import { SkeletonView, ViewState, webglAvailable, clipBounds, frameHalfFor, defaultAzimuth, travelsFar } from "./view.js";
 
 const controllers = [];
 const players = []; // window.__motionPlayers: one entry per clip element
@@ -187,6 +187,7 @@ export class Controller {
     if (!ok.length) return;
     // a grid frames every view at the same scale, so sizes compare
     this.viewState.defaultAzimuth = defaultAzimuth(ok[0].clip);
+    this.viewState.follow = ok.some((s) => travelsFar(s.clip));
     this.viewState.reset();
     const halves = ok.map((s) => frameHalfFor(clipBounds(s.clip)));
     const half = [0, 1, 2].map((a) => Math.max(...halves.map((h) => h[a])));

@@ -31,6 +31,23 @@ export function webglAvailable() {
   return gpuInfo().webgl2;
 }
 
+/** A ground grid of one-cell segments: long lines reaching behind the camera were dropped by
+ * software rasterisers after clipping. */
+function gridLines(half, cell, colour) {
+  const n = Math.round((2 * half) / cell);
+  const pts = [];
+  for (let i = 0; i <= n; i++) {
+    const u = -half + i * cell;
+    for (let k = 0; k < n; k++) {
+      const a = -half + k * cell;
+      pts.push(u, 0, a, u, 0, a + cell, a, 0, u, a + cell, 0, u);
+    }
+  }
+  const geom = new THREE.BufferGeometry();
+  geom.setAttribute("position", new THREE.Float32BufferAttribute(pts, 3));
+  return new THREE.LineSegments(geom, new THREE.LineBasicMaterial({ color: colour }));
+}
+
 let blobTexture = null;
 function softShadowTexture() {
   // a radial falloff: overlapping blobs under the joints and bones make a soft contact shadow
@@ -112,6 +129,13 @@ export function defaultAzimuth(clip) {
   return Math.atan2(dx, dz) + 65 * DEG;
 }
 
+/** Follow the root by default when the motion travels so far that framing all of it would make the
+ * figure small. */
+export function travelsFar(clip) {
+  const b = clipBounds(clip);
+  return Math.max(b.max[0] - b.min[0], b.max[2] - b.min[2]) > 6;
+}
+
 /** The shared camera state of a player or a grid: orbit angles, zoom, follow-root and trace toggles. */
 export class ViewState {
   constructor() {
@@ -158,6 +182,7 @@ export class SkeletonView {
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(STYLE.background);
+    this.scene.fog = new THREE.Fog(STYLE.background, 10, 100);
     this.camera = new THREE.PerspectiveCamera(STYLE.fov_deg, 4 / 3, 0.05, 500);
     this._buildScene(clip);
     this.resize();
@@ -174,12 +199,15 @@ export class SkeletonView {
     const size = Math.ceil(Math.max(4, 2.4 * this.radius) / 0.5) * 0.5;
     const ground = new THREE.Mesh(
       new THREE.PlaneGeometry(size * 2, size * 2),
-      new THREE.MeshStandardMaterial({ color: STYLE.ground, roughness: 1 }),
+      // pushed back in depth so the grid lines and shadow on it never z-fight with it
+      new THREE.MeshStandardMaterial({ color: STYLE.ground, roughness: 1, polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 }),
     );
     ground.rotation.x = -Math.PI / 2;
     ground.position.set(cx, this.floor, cz);
     s.add(ground);
-    const grid = new THREE.GridHelper(size * 2, Math.round((size * 2) / 0.5), STYLE.grid, STYLE.grid);
+    // 0.5 m cells, coarser on big grounds so far lines do not shimmer; fog fades the horizon
+    const cell = [0.5, 1, 2, 5, 10].find((c) => (size * 2) / c <= 48) ?? 20;
+    const grid = gridLines(size, cell, STYLE.grid);
     grid.position.set(cx, this.floor + 0.001, cz);
     s.add(grid);
 
@@ -196,7 +224,7 @@ export class SkeletonView {
     // costs a software renderer more than the whole rest of the frame)
     const blobGeom = new THREE.PlaneGeometry(1, 1).rotateX(-Math.PI / 2);
     const blobMat = new THREE.MeshBasicMaterial({
-      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 4, depthWrite: false, color: 0x000000,
+      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 6, depthWrite: false, color: 0x000000,
     });
     this.blobs = new THREE.InstancedMesh(blobGeom, blobMat, this.nJ + this.bones.length);
     this.blobs.renderOrder = 1;
@@ -292,6 +320,8 @@ export class SkeletonView {
     const dist = fitDistance(half, dir, (this.camera.fov * DEG) / 2, this.camera.aspect) * 1.04 * v.zoom;
     this.camera.position.set(target.x + dist * dir[0], target.y + dist * dir[1], target.z + dist * dir[2]);
     this.camera.lookAt(target);
+    this.scene.fog.near = dist * 1.2;
+    this.scene.fog.far = dist * 3.5;
     this.camera.near = Math.max(0.02, dist / 100);
     this.camera.far = dist * 10 + 50;
     this.camera.updateProjectionMatrix();

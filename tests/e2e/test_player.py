@@ -183,7 +183,7 @@ def test_keyboard_shortcuts(site):
 def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
     n = 400  # 20 s: no wrap-around during the 10 s measured
     body = '<div class="motion-grid" data-sync>' + "".join(
-        player(site.clip(f"m{k}", walking_figure("humanml3d", n, speed=0.3 + 0.15 * k, turn=0.05 * k)), label=k)
+        player(site.clip(f"m{k}", walking_figure("humanml3d", n, speed=0.1 + 0.05 * k, turn=0.04 * k)), label=k)
         for k in range(6)) + "</div>"
     page = site.open(body, n=6)
     assert page.locator(".mp-scrub").count() == 1 and page.locator(".mp-canvas").count() == 6
