@@ -35,7 +35,7 @@ async function fetchClip(url) {
   if (!response.ok) {
     const type = response.headers.get("Content-Type") || "";
     let detail = "";
-    if (type.startsWith("text/plain")) detail = (await response.text()).slice(0, 300);
+    if (type.startsWith("text/plain")) detail = (await response.text()).slice(0, 300).trim().replace(/\.$/, "");
     throw new ClipError(`the server answered ${response.status}${detail ? `: ${detail}` : ""}`);
   }
   return decodeClip(await response.arrayBuffer());

@@ -21,6 +21,7 @@ from worker.render.synthetic import walking_figure
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "backend" / "static" / "frontend"
+SCREENSHOTS = ROOT / "artifacts" / "screenshots"  # as tests/e2e/conftest.py's screenshot fixture
 ORIGIN = "http://motioneval.test"
 READY = ("window.__motionPlayers && window.__motionPlayers.length >= {n} && "
          "window.__motionPlayers.every(p => p.state.ready || p.state.error || p.state.fallback)")
@@ -359,7 +360,7 @@ def preview_video(tmp_path_factory):
 
 
 def test_without_webgl_the_player_shows_the_video_and_says_so(browser_type, browser_type_launch_args,
-                                                              preview_video, screenshot):
+                                                              preview_video):
     args = [*browser_type_launch_args["args"], "--disable-webgl", "--disable-3d-apis"]
     browser = browser_type.launch(**{**browser_type_launch_args, "args": args})
     try:
@@ -375,7 +376,8 @@ def test_without_webgl_the_player_shows_the_video_and_says_so(browser_type, brow
         assert all(s["fallback"] for s in states(page))
         page.wait_for_function("document.querySelector('video.mp-video').currentTime > 0.3", timeout=15000)
         page.wait_for_function("__motionEvalRecorder.played().main?.completed", timeout=15000)
-        screenshot("player_no_webgl")
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(SCREENSHOTS / "player_no_webgl.png"))
     finally:
         browser.close()
 
