@@ -61,11 +61,12 @@ def measure(pw, body: str, seconds: float, n_players: int) -> dict:
         result = page.evaluate("""async (seconds) => {
             const p = window.__motionPlayers?.[0];
             let rafs = 0, t0 = performance.now();
-            const f0 = p ? p.frame : 0, r0 = p ? p.state.renders : 0;
+            const pos = () => p ? p.controller.clock.position(performance.now()) : 0;
+            const f0 = pos(), r0 = p ? p.state.renders : 0;
             await new Promise((done) => { const step = (t) => { rafs++; if (t - t0 < seconds * 1000) requestAnimationFrame(step); else done(); }; requestAnimationFrame(step); });
             const dt = (performance.now() - t0) / 1000;
             return { raf_per_s: rafs / dt, drawn_per_s: p ? (p.state.renders - r0) / dt : 0,
-                     clip_frames_per_s: p ? (p.frame - f0) / dt : 0,
+                     clip_frames_per_s: p ? (pos() - f0) / dt : 0,
                      spread: p ? Math.max(...__motionPlayers.map(q => q.frame)) - Math.min(...__motionPlayers.map(q => q.frame)) : 0 };
         }""", seconds)
         return result

@@ -200,7 +200,7 @@ export class SkeletonView {
     const ground = new THREE.Mesh(
       new THREE.PlaneGeometry(size * 2, size * 2),
       // pushed back in depth so the grid lines and shadow on it never z-fight with it
-      new THREE.MeshStandardMaterial({ color: STYLE.ground, roughness: 1, polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 }),
+      new THREE.MeshLambertMaterial({ color: STYLE.ground, polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 }),
     );
     ground.rotation.x = -Math.PI / 2;
     ground.position.set(cx, this.floor, cz);
