@@ -15,8 +15,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from worker.motion import clip_format  # noqa: E402
-from worker.render.synthetic import walking_figure  # noqa: E402
+from worker.motion import clip_format
+from worker.render.synthetic import walking_figure
 
 BUILD = ROOT / "backend" / "static" / "frontend"
 ORIGIN = "http://bench.test"

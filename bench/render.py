@@ -14,9 +14,9 @@ from tempfile import TemporaryDirectory
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from worker.motion.skeleton import get_skeleton  # noqa: E402
-from worker.render import preview  # noqa: E402
-from worker.render.synthetic import walking_figure  # noqa: E402
+from worker.motion.skeleton import get_skeleton
+from worker.render import preview
+from worker.render.synthetic import walking_figure
 
 
 def seconds_per_frame(scene, joints, flags) -> float:

@@ -76,13 +76,46 @@ def clip_data(request, uid):
     return response
 
 
+def _byte_range(header: str, size: int):
+    """(start, end) inclusive for a single "bytes=a-b" / "bytes=a-" / "bytes=-n" range, else None."""
+    if not header.startswith("bytes=") or "," in header:
+        return None
+    first, _, last = header[6:].strip().partition("-")
+    try:
+        if first:
+            start, end = int(first), int(last) if last else size - 1
+        else:
+            start, end = max(0, size - int(last)), size - 1
+    except ValueError:
+        return None
+    if start > end or start >= size:
+        return None
+    return start, min(end, size - 1)
+
+
 @require_http_methods(["GET", "HEAD"])
 def clip_video(request, uid):
+    """The pre-rendered MP4, with byte ranges so browsers can seek and loop it."""
     clip = get_object_or_404(MotionClip, uid=uid)
     name = previews.preview_name(clip, "mp4")
     if not default_storage.exists(name):
         raise Http404("No preview video has been rendered for this clip.")
-    response = FileResponse(default_storage.open(name, "rb"), content_type="video/mp4")
+    size = default_storage.size(name)
+    wanted = request.headers.get("Range", "")
+    span = _byte_range(wanted, size) if wanted else None
+    if wanted and span is None:
+        response = HttpResponse(status=416)
+        response["Content-Range"] = f"bytes */{size}"
+        return response
+    if span is None:
+        response = FileResponse(default_storage.open(name, "rb"), content_type="video/mp4")
+    else:
+        start, end = span
+        with default_storage.open(name, "rb") as f:
+            f.seek(start)
+            response = HttpResponse(f.read(end - start + 1), status=206, content_type="video/mp4")
+        response["Content-Range"] = f"bytes {start}-{end}/{size}"
+    response["Accept-Ranges"] = "bytes"
     response["Cache-Control"] = "public, max-age=3600"  # a re-render may replace it
     return response
 

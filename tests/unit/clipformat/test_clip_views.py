@@ -98,6 +98,21 @@ def test_video_is_served_once_rendered(client, media):
     assert status["formats"]["mp4"] is True and status["state"] == "SUCCESS"
 
 
+def test_video_byte_ranges(client, media):
+    clip = make_clip(walking_figure("humanml3d", 5))
+    (media / "previews").mkdir()
+    body = bytes(range(256)) * 4
+    (media / "previews" / f"{clip.uid}.mp4").write_bytes(body)
+    url = reverse("clips:video", args=[clip.uid])
+    r = client.get(url, HTTP_RANGE="bytes=10-19")
+    assert r.status_code == 206 and r.content == body[10:20] and r["Content-Range"] == "bytes 10-19/1024"
+    assert client.get(url, HTTP_RANGE="bytes=1000-").content == body[1000:]
+    assert client.get(url, HTTP_RANGE="bytes=-4").content == body[-4:]
+    bad = client.get(url, HTTP_RANGE="bytes=5000-6000")
+    assert bad.status_code == 416 and bad["Content-Range"] == "bytes */1024"
+    assert client.get(url)["Accept-Ranges"] == "bytes"
+
+
 def test_requesting_a_render_needs_staff(client):
     clip = make_clip(walking_figure("humanml3d", 5))
     r = client.post(reverse("clips:preview-render", args=[clip.uid]))
