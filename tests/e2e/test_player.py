@@ -122,6 +122,24 @@ def test_canvas_draws_the_skeleton_and_moves_at_the_clip_rate(site, screenshot):
     screenshot("player")
 
 
+def test_kit_clip_plays_at_12_5_fps_with_its_own_skeleton(site):
+    kit = walking_figure("kit", 100, speed=0.5)
+    page = site.open(player(site.clip("kit", kit, skeleton="kit", fps=12.5), skeleton="kit", fps=12.5))
+    state = states(page)[0]
+    assert (state["nFrames"], state["fps"]) == (100, 12.5)
+    t0, p0 = page.evaluate("[performance.now(), __motionPlayers[0].controller.clock.position(performance.now())]")
+    page.wait_for_timeout(1500)
+    t1, p1 = page.evaluate("[performance.now(), __motionPlayers[0].controller.clock.position(performance.now())]")
+    assert abs((p1 - p0) / ((t1 - t0) / 1000) - 12.5) < 0.2
+    assert page.evaluate("__motionPlayers[0].controller.slots[0].view.bones.length") == 20
+    page.locator(".mp-play").click()
+    page.locator(".mp-scrub").fill("40")
+    page.wait_for_function("__motionPlayers[0].frame === 40")
+    shown = np.array(page.evaluate("__motionPlayers[0].displayedJoint(15)"))  # right toe
+    assert np.abs(shown - kit[40, 15]).max() < 0.0011
+    assert page.locator(".mp-time").inner_text() == "frame 41 / 100 · 3.20 s"
+
+
 def test_scrub_to_frame_k_shows_the_pose_of_frame_k(site):
     page = site.open(player(site.clip("walk", WALK)))
     page.locator(".mp-play").click()  # pause
