@@ -106,6 +106,10 @@ class Task(models.Model):
     status_reason = models.TextField(blank=True)
     # Client-side record from the ranking widget: touched flag, play/pause/scrub events, share played.
     events = models.JSONField(default=dict, blank=True)
+    # The researcher's decision on this task (set per task, or for every task of a reviewed assignment).
+    # Approval records for qualification count these: approved vs rejected ("returned" counts neither way).
+    review = models.CharField(max_length=20, choices=Assignment.Review.choices, blank=True, default="")
+    reviewed_at = models.DateTimeField(null=True, blank=True)
 
     class Meta:
         ordering = ["assignment", "position"]

@@ -1,0 +1,274 @@
+"""The rater pages at /r/<slug>/: instructions and consent, the qualification quiz, tasks one by one,
+the completion page, and the researchers' "preview as a rater" (which stores nothing).
+
+The rules live in backend/raters/engine.py; these views only translate between HTTP and the engine.
+"""
+from django.contrib import messages
+from django.http import HttpResponseNotAllowed
+from django.shortcuts import redirect, render
+from django.urls import reverse
+from django.views.decorators.http import require_POST
+
+from backend.raters import engine, providers
+from backend.raters.models import Assignment, Task
+from backend.raters.ranking import RankingError, example, parse_ranking
+from backend.studies.models import Item, Study
+
+NOT_OPEN = {
+    Study.Status.CLOSED: ("This study is closed", "Thank you for your interest: this study no longer takes ratings."),
+}
+
+
+def _problem(request, status: int, title: str, message: str, study: Study | None = None):
+    return render(request, "raters/problem.html", {"title": title, "message": message, "study": study}, status=status)
+
+
+def _is_staff(request) -> bool:
+    return request.user.is_authenticated and request.user.is_staff
+
+
+def _study(slug: str) -> Study | None:
+    """The study of a rater page; abandoned tasks are expired lazily on every such request."""
+    study = Study.objects.filter(slug=slug).first()
+    if study is not None:
+        engine.expire_tasks(study)
+    return study
+
+
+def _no_study(request):
+    return _problem(request, 404, "No such study", "There is no study at this address. Please check the link you were given.")
+
+
+def _assignment(request, study: Study) -> Assignment | None:
+    ident = providers.stored_identity(request, study)
+    if ident is None:
+        return None
+    return (Assignment.objects.select_related("rater", "study")
+            .filter(study=study, rater__provider=ident.provider, rater__external_id=ident.external_id).first())
+
+
+def _where_next(assignment: Assignment):
+    if assignment.status == Assignment.Status.ACTIVE and assignment.consented_at:
+        return redirect("raters:next", slug=assignment.study.slug)
+    return redirect("raters:done", slug=assignment.study.slug)
+
+
+def rules(study: Study) -> list[tuple[str, str]]:
+    """The rules as the rater reads them before starting (title, sentence)."""
+    n = study.candidates_per_item
+    things = "descriptions" if study.kind == Study.Kind.CAPTION_RANKING else "motions"
+    shown = "motion" if study.kind == Study.Kind.CAPTION_RANKING else "description"
+    out = [
+        ("How to answer",
+         (f"For each {shown} you see {n} {things}, numbered 0–{n - 1} in a random order. Rank them from the most to the "
+         f"least preferred by typing the numbers separated by commas, e.g. {example(n)}. Every number must appear exactly "
+         "once; anything else is refused with a message and you can correct it.")),
+        (f"At least {study.min_seconds} seconds per task",
+         (f"Answers submitted sooner than {study.min_seconds} seconds after a task first appeared are automatically rejected: "
+         "they are not counted, the item goes to another rater, you are told, and you move on to the next task. "
+         "Reloading the page does not restart the timer.")),
+    ]
+    if study.require_full_playback:
+        out.append(("Play every motion to the end",
+                    ("Submit is refused until each motion on the page has been played through at least once; play it and "
+                    "submit again.")))
+    if study.attention_check_rate > 0:
+        wrong = ("a description of a different motion, or one with left and right swapped"
+                 if study.kind == Study.Kind.CAPTION_RANKING else "a frozen, backwards or mirrored motion")
+        end = ""
+        if study.max_failed_checks:
+            end = (f" After {study.max_failed_checks} failed check{'s' if study.max_failed_checks != 1 else ''} the study ends"
+                   + (" and you receive the failed-attention-check code instead of the completion code"
+                      if study.provider == Study.Provider.PROLIFIC else "")
+                   + "; your ratings are then not used.")
+        out.append(("Attention checks",
+                    f"Some tasks contain a deliberately wrong candidate ({wrong}). Ranking it above the correct one fails "
+                    "the check, and you are told when that happens." + end))
+    if study.requires_qualification:
+        text = ""
+        if study.quiz_size and engine.gold_items(study).exists():
+            q = min(study.quiz_size, engine.gold_items(study).count())
+            need = engine.quiz_required_correct(q, study.quiz_pass_fraction)
+            ref = "the description a person wrote for the motion" if study.kind == Study.Kind.CAPTION_RANKING else "the recorded motion"
+            text = (f"First, {q} qualification question{'s' if q != 1 else ''}: one candidate is the reference ({ref}). You pass "
+                    f"by ranking the reference first in at least {need} of {q}. The quiz is untimed and you have one attempt; "
+                    "if you do not pass, you will be asked to return the study, which does not count against you. ")
+        text += (f"Raters with at least {study.qualify_min_approval_rate:.0%} of their reviewed work approved, over at least "
+                 f"{study.qualify_min_approved_tasks} tasks, qualify without the quiz.")
+        out.append(("Qualification", text))
+    out.append(("Time limit",
+                (f"Each task must be submitted within {study.assignment_timeout_minutes} minutes of being given to you; after "
+                "that it goes to another rater and you get a new one.")))
+    out.append(("Review",
+                "Researchers review the work. Work that ignores these rules may be returned or rejected, always with a reason."))
+    return out
+
+
+def start(request, slug):
+    study = _study(slug)
+    if study is None:
+        return _no_study(request)
+    context = {"study": study, "rules": rules(study)}
+    if request.GET.get("preview"):
+        if not _is_staff(request):
+            return _problem(request, 403, "Preview is for researchers",
+                            "Log in with a researcher account to preview this study as a rater.", study)
+        return render(request, "raters/start.html", {**context, "preview": True})
+    try:
+        ident = providers.identify(request, study)
+    except providers.ProviderError as exc:
+        return _problem(request, exc.status, "Cannot start this study", exc.message, study)
+    if ident.preview:  # MTurk's preview of a HIT: the instructions only, nothing stored
+        return render(request, "raters/start.html", {**context, "mturk_preview": True})
+    assignment = _assignment(request, study)
+    if assignment is not None:
+        return _where_next(assignment)
+    if study.status != Study.Status.LIVE:
+        title, message = NOT_OPEN.get(study.status, ("This study is not open yet", "Please come back when it has been published."))
+        return _problem(request, 403, title, message, study)
+    if not engine.has_open_items(study):
+        return _problem(request, 200, "All places are taken",
+                        "Every item in this study already has its ratings. Thank you; please return the study on your platform.", study)
+    return render(request, "raters/start.html", context)
+
+
+@require_POST
+def consent(request, slug):
+    study = _study(slug)
+    if study is None:
+        return _no_study(request)
+    ident = providers.stored_identity(request, study)
+    if ident is None:
+        return _problem(request, 403, "Your session has ended",
+                        "Please open the study link again (your browser must accept cookies from this site).", study)
+    existing = _assignment(request, study)
+    if existing is not None:
+        return _where_next(existing)
+    if study.status != Study.Status.LIVE:
+        return _problem(request, 403, "This study is not open", "It cannot be started now.", study)
+    choice = request.POST.get("consent")
+    if choice not in {"agree", "decline"}:
+        return _problem(request, 400, "Please choose", "Choose whether you agree to take part.", study)
+    return _where_next(engine.start_assignment(study, ident, consent=choice == "agree"))
+
+
+def next_task(request, slug):
+    study = _study(slug)
+    if study is None:
+        return _no_study(request)
+    assignment = _assignment(request, study)
+    if assignment is None:
+        return redirect("raters:start", slug=slug)
+    task = engine.current_task(assignment)
+    if task is None:
+        return redirect("raters:done", slug=slug)
+    return redirect("raters:task", slug=slug, task_id=task.pk)
+
+
+def _task_page(request, study, task, *, progress, problems=(), value="", status=200, preview=None):
+    candidates = task.candidates_in_order()
+    n = len(candidates)
+    return render(request, "raters/task.html", {
+        "study": study, "task": task, "item": task.item, "candidates": candidates, "n": n, "last": n - 1,
+        "example": example(n), "progress": progress, "problems": problems, "value": value, "preview": preview,
+        "is_caption_ranking": study.kind == Study.Kind.CAPTION_RANKING,
+        "percent": round(100 * (progress["current"] - 1) / progress["total"]) if progress["total"] else 0,
+    }, status=status)
+
+
+def task(request, slug, task_id):
+    if request.method not in {"GET", "POST"}:
+        return HttpResponseNotAllowed(["GET", "POST"])
+    study = _study(slug)
+    if study is None:
+        return _no_study(request)
+    task = (Task.objects.select_related("assignment__rater", "assignment__study", "item__motion")
+            .filter(pk=task_id, assignment__study=study).first())
+    if task is None:
+        return _problem(request, 404, "No such task",
+                        f"There is no task {task_id} in this study; nothing was stored. Use the study link to continue.", study)
+    mine = _assignment(request, study)
+    if mine is None or task.assignment_id != mine.pk:
+        return _problem(request, 403, "This task is not yours",
+                        "This task belongs to another rater, so it cannot be shown or answered here; nothing was stored. "
+                        "Use the study link to continue with your own tasks.", study)
+    if task.status != Task.Status.PENDING or mine.status != Assignment.Status.ACTIVE:
+        if task.status == Task.Status.ABANDONED and mine.status == Assignment.Status.ACTIVE:
+            messages.warning(request, "That task had expired and went to another rater; here is a new one.")
+        return _where_next(mine)  # e.g. the same answer posted twice: counted once
+
+    if request.method == "POST":
+        outcome = engine.submit(task, request.POST.get("ranking"), request.POST.get("events"))
+        if outcome.kind in {"invalid", "playback"}:
+            task.refresh_from_db()
+            return _task_page(request, study, task, progress=engine.progress(task), problems=outcome.problems,
+                              value=request.POST.get("ranking", "")[:200], status=400)
+        if outcome.message:
+            messages.warning(request, outcome.message)
+        return redirect("raters:next", slug=slug)
+
+    engine.serve(task)
+    return _task_page(request, study, task, progress=engine.progress(task))
+
+
+def done(request, slug):
+    study = _study(slug)
+    if study is None:
+        return _no_study(request)
+    if request.GET.get("preview") and _is_staff(request):
+        return render(request, "raters/done.html", {"study": study, "preview": True})
+    assignment = _assignment(request, study)
+    if assignment is None:
+        return redirect("raters:start", slug=slug)
+    if assignment.status == Assignment.Status.ACTIVE and assignment.consented_at:
+        return redirect("raters:next", slug=slug)
+    counts = {s: assignment.tasks.filter(status=s).exclude(purpose=Task.Purpose.QUIZ).count() for s in Task.Status.values}
+    context = {"study": study, "assignment": assignment, "completion": providers.completion(study, assignment),
+               "counts": counts, "Status": Assignment.Status}
+    if assignment.status == Assignment.Status.NOT_QUALIFIED:
+        correct, total = engine.quiz_score(assignment)
+        context["quiz"] = {"correct": correct, "total": total,
+                           "needed": engine.quiz_required_correct(total, study.quiz_pass_fraction)}
+    return render(request, "raters/done.html", context)
+
+
+# ---------------------------------------------------------------- preview as a rater (staff, stores nothing)
+
+def preview_sequence(study: Study) -> list[tuple[Item, str, str]]:
+    """What a rater would meet, as (item, purpose, note for the researcher)."""
+    seq = []
+    if study.requires_qualification and study.quiz_size:
+        seq += [(g, Task.Purpose.QUIZ, "qualification question (gold item)") for g in engine.gold_items(study)[: study.quiz_size]]
+    regular = [(i, Task.Purpose.RATING, "regular item") for i in engine.regular_items(study)[: study.items_per_assignment]]
+    check = engine.check_items(study).first()
+    if check is not None:
+        regular.insert(min(1, len(regular)), (check, Task.Purpose.ATTENTION, f"attention check: {check.get_check_kind_display()}"))
+    return seq + regular
+
+
+def preview_task(request, slug, n):
+    study = _study(slug)
+    if study is None:
+        return _no_study(request)
+    if not _is_staff(request):
+        return _problem(request, 403, "Preview is for researchers",
+                        "Log in with a researcher account to preview this study as a rater.", study)
+    seq = preview_sequence(study)
+    if not seq:
+        return _problem(request, 200, "Nothing to preview", "This study has no items yet.", study)
+    if n >= len(seq):
+        return redirect(reverse("raters:done", args=[slug]) + "?preview=1")
+    item, purpose, note = seq[n]
+    fake = Task(item=item, purpose=purpose, position=n, shown_order=engine.base_order(item, study.seed))
+    progress = {"label": "Preview: task", "current": n + 1, "total": len(seq)}
+    preview = {"note": note, "next": reverse("raters:preview_task", args=[slug, n + 1])}
+    if request.method == "POST":
+        try:
+            ranking = parse_ranking(request.POST.get("ranking"), len(fake.shown_order))
+        except RankingError as exc:
+            return _task_page(request, study, fake, progress=progress, problems=exc.problems, preview=preview,
+                              value=request.POST.get("ranking", "")[:200], status=400)
+        messages.info(request, f"Preview: {','.join(map(str, ranking))} is a valid ranking. Nothing was stored; a rater would "
+                               f"be rejected if they submitted within {study.min_seconds} s.")
+        return redirect(preview["next"])
+    return _task_page(request, study, fake, progress=progress, preview=preview)
