@@ -112,6 +112,11 @@ class Slot {
       last = -1;
       if (this.controller.loop) video.play().catch(() => {});
     });
+    video.addEventListener("seeked", () => {
+      // jumping ahead in the video does not count as watching what was skipped
+      last = Math.floor(video.currentTime * fps) - 1;
+      rec.record("scrub", this.key, last + 1);
+    });
     for (const type of ["play", "pause"]) video.addEventListener(type, () => rec.record(type, this.key, Math.floor(video.currentTime * fps)));
     video.addEventListener("error", () => {
       video.remove();
@@ -152,16 +157,16 @@ export class Controller {
     this.clock = null;
     this.slots = playerElements.map((e, i) => new Slot(this, e, grid ? (e.dataset.label ?? String(i)) : (e.dataset.label ?? "main")));
     for (const s of this.slots) {
-      const entry = { element: s.element, get state() { return s.state(); } };
-      Object.defineProperties(entry, Object.getOwnPropertyDescriptors({
+      players.push({
+        element: s.element,
+        controller: this,
+        get state() { return s.state(); },
         get frame() { return s.state().frame; },
         get playing() { return s.state().playing; },
         get speed() { return s.state().speed; },
-      }));
-      entry.jointOnPage = (j) => s.view?.jointOnPage(j);
-      entry.displayedJoint = (j) => s.view?.displayedJoint(j).toArray();
-      entry.controller = this;
-      players.push(entry);
+        jointOnPage: (j) => s.view?.jointOnPage(j),
+        displayedJoint: (j) => s.view?.displayedJoint(j).toArray(),
+      });
     }
     root.classList.add(grid ? "mp-grid" : "mp-single");
     if (!root.hasAttribute("tabindex")) root.tabIndex = 0;

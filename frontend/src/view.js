@@ -157,7 +157,7 @@ export class ViewState {
     this.changed();
   }
   changed() {
-    for (const fn of this.listeners ?? []) fn();
+    for (const fn of this.listeners) fn();
   }
 }
 
