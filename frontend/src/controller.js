@@ -155,7 +155,7 @@ export class Controller {
     this.renders = 0;
     this.ticks = 0;
     this.clock = null;
-    this.slots = playerElements.map((e, i) => new Slot(this, e, grid ? (e.dataset.label ?? String(i)) : (e.dataset.label ?? "main")));
+    this.slots = playerElements.map((e, i) => new Slot(this, e, e.dataset.label ?? (grid ? String(i) : "main")));
     for (const s of this.slots) {
       players.push({
         element: s.element,
@@ -190,17 +190,17 @@ export class Controller {
     }));
     const ok = loaded.filter((s) => s.clip);
     if (!ok.length) return;
-    // a grid frames every view at the same scale, so sizes compare
     this.viewState.defaultAzimuth = defaultAzimuth(ok[0].clip);
     this.viewState.follow = ok.some((s) => travelsFar(s.clip));
     this.viewState.reset();
+    // a grid frames every view at the same scale, so sizes compare
     const halves = ok.map((s) => frameHalfFor(clipBounds(s.clip)));
     const half = [0, 1, 2].map((a) => Math.max(...halves.map((h) => h[a])));
     for (const s of ok) {
       try {
         s.view = new SkeletonView(s.stage, s.clip, this.viewState, { frameHalf: this.isGrid ? half : null });
-      } catch (e) {
-        s.clip = null;
+      } catch {
+        s.clip = null; // WebGL was there but this context could not be made (too many, lost GPU)
         s.showFallback();
         continue;
       }
