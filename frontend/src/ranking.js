@@ -64,6 +64,11 @@ export class RankingWidget {
       li.setAttribute("aria-roledescription", "sortable item");
       li.addEventListener("keydown", (e) => this.onKey(e, li));
       li.addEventListener("pointerdown", (e) => this.onPointerDown(e, li));
+      // motion ranking: point at the motion this item stands for
+      for (const [on, off] of [["focus", "blur"], ["pointerenter", "pointerleave"]]) {
+        li.addEventListener(on, () => this.highlight(li.dataset.index, true));
+        li.addEventListener(off, () => this.highlight(li.dataset.index, false));
+      }
     }
     this.field?.addEventListener("input", () => this.onTyped());
     form.addEventListener("submit", () => this.writeEvents());
@@ -78,6 +83,13 @@ export class RankingWidget {
     if (this.field?.value.trim()) this.onTyped(false); // e.g. the page was re-shown with an error
     this.renumber();
     this.writeEvents();
+  }
+
+  highlight(index, on) {
+    const doc = this.form.ownerDocument;
+    for (const p of doc.querySelectorAll(`.motion-grid .motion-player[data-label="${CSS.escape(index)}"]`)) {
+      p.classList.toggle("mp-highlight", on);
+    }
   }
 
   order() {

@@ -220,6 +220,18 @@ def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
     page.locator(".mp-play").click()
     page.locator(".mp-scrub").fill("123")
     page.wait_for_function("__motionPlayers.every(p => p.frame === 123)")
+    # the root trace and follow-root toggles act on all six at once
+    before = canvas_image(page, 4)
+    page.locator(".mp-trace").click()
+    expect(page.locator(".mp-trace")).to_have_attribute("aria-pressed", "true")
+    page.wait_for_timeout(300)
+    with_trace = canvas_image(page, 4)
+    r, g, b = with_trace.reshape(-1, 3).T
+    assert ((r > 200) & (g > 120) & (g < 190) & (b < 80)).sum() > 20, "no amber trace pixels"
+    assert np.abs(with_trace - before).sum() > 0
+    follow = page.locator(".mp-follow").get_attribute("aria-pressed")
+    page.locator(".mp-follow").click()
+    expect(page.locator(".mp-follow")).not_to_have_attribute("aria-pressed", follow)
 
 
 RANKING = """
