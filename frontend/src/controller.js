@@ -220,6 +220,16 @@ export class Controller {
       this.dirty = true;
     }).observe(this.root);
     if (!prefersReducedMotion()) this.play(now);
+    // a hidden page shows nothing: pause, so "played" never counts frames nobody could see
+    document.addEventListener("visibilitychange", () => {
+      if (document.hidden && this.clock.playing) {
+        this.pause();
+        this.resumeOnShow = true;
+      } else if (!document.hidden && this.resumeOnShow) {
+        this.resumeOnShow = false;
+        this.play();
+      }
+    });
     this.dirty = true;
     startLoop();
   }

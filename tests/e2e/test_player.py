@@ -312,6 +312,21 @@ def test_ranking_by_typing_and_submission_carries_the_events(site):
     assert check_full_playback(events, ["main"]) == []  # the server's rule accepts what the browser sent
 
 
+def test_hidden_page_pauses_so_unseen_frames_do_not_count(site):
+    page = ranking_page(site)
+    page.wait_for_timeout(500)
+    hide = "v => { Object.defineProperty(document, 'hidden', {value: v, configurable: true}); document.dispatchEvent(new Event('visibilitychange')); }"
+    page.evaluate(hide, True)
+    assert states(page)[0]["playing"] is False
+    frame = states(page)[0]["frame"]
+    page.wait_for_timeout(1500)
+    assert states(page)[0]["frame"] == frame
+    page.evaluate(hide, False)
+    assert states(page)[0]["playing"] is True
+    log = json.loads(page.evaluate("JSON.stringify(__motionEvalRecorder)"))["log"]
+    assert [e[1] for e in log[-2:]] == ["pause", "play"]
+
+
 def test_unfinished_playback_is_refused_by_the_server_rule(site):
     page = ranking_page(site)
     page.wait_for_timeout(1000)
