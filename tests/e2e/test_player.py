@@ -166,7 +166,7 @@ def test_keyboard_shortcuts(site):
     page.locator(".motion-player").focus()
     page.keyboard.press(" ")
     assert states(page)[0]["playing"] is False
-    frame = states(page)[0]["frame"]
+    frame = page.evaluate("__motionPlayers[0].controller.clock.frame(performance.now())")  # where it paused
     page.keyboard.press("ArrowRight")
     page.keyboard.press("ArrowRight")
     page.wait_for_function(f"__motionPlayers[0].frame === {(frame + 2) % 196}")
