@@ -319,9 +319,10 @@ def test_hidden_page_pauses_so_unseen_frames_do_not_count(site):
     hide = "v => { Object.defineProperty(document, 'hidden', {value: v, configurable: true}); document.dispatchEvent(new Event('visibilitychange')); }"
     page.evaluate(hide, True)
     assert states(page)[0]["playing"] is False
-    frame = states(page)[0]["frame"]
+    position = "__motionPlayers[0].controller.clock.position(performance.now())"
+    paused_at = page.evaluate(position)
     page.wait_for_timeout(1500)
-    assert states(page)[0]["frame"] == frame
+    assert page.evaluate(position) == paused_at
     page.evaluate(hide, False)
     assert states(page)[0]["playing"] is True
     log = json.loads(page.evaluate("JSON.stringify(__motionEvalRecorder)"))["log"]
