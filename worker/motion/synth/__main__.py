@@ -19,7 +19,7 @@ def _cpus() -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m worker.motion.synth",
                                  description="Write the MotionEval-Synth corpus in the official HumanML3D layout.")
-    ap.add_argument("--out", required=True, help="output folder (created; existing files are overwritten)")
+    ap.add_argument("--out", required=True, help="output folder (created; use a fresh one: files of an earlier, larger corpus there would stay, unlisted)")
     ap.add_argument("--clips", type=int, default=DEFAULT_CLIPS, help=f"number of clips (default {DEFAULT_CLIPS})")
     ap.add_argument("--seed", type=int, default=0, help="corpus seed (default 0)")
     ap.add_argument("--jobs", type=int, default=_cpus(), help="worker processes (default: the CPUs available)")

@@ -80,6 +80,19 @@ def _pace(u: float) -> str:
     return "slow" if u < 0.3 else ("fast" if u > 0.7 else "normal")
 
 
+def _phased(start: Start, style: Style, rng, rise: float, act: float, fall: float | None):
+    """A standing segment for a pose held in place: a lead-in, ``rise`` s into the pose, ``act`` s in it,
+    ``fall`` s back and a tail (``fall`` None: the segment ends in the pose). Returns the segment, its
+    times, the 0 -> 1 -> 0 envelope of the pose and the start and end (s) of ``act``."""
+    t0 = _lead(rng)
+    t1, t2 = t0 + rise, t0 + rise + act
+    t3 = t2 + (fall or 0.0)
+    seg = standing(_frames(t3 if fall is None else t3 + _tail(rng)), start, style)
+    t = times(seg.n)
+    env = ramp(t, t0, t1) if fall is None else envelope(t, t0, t1, t2, t3)
+    return seg, t, env, (t1, t2)
+
+
 # --- locomotion -------------------------------------------------------------------------------------------------
 GAITS = {
     # duty: share of a stride a foot is on the ground; heel: toe-pivot before lift-off (deg); lower: pelvis
@@ -500,14 +513,8 @@ def _arms_hanging(seg: Segment, chest_pitch, style: Style, weight=None) -> None:
 
 def _build_bow(p: dict, start: Start, style: Style, rng) -> Segment:
     b = D(p["depth"])
-    t0 = _lead(rng)
-    t1 = t0 + _u(rng, 0.6, 1.0) / style.speed
-    t2 = t1 + p["hold"]
-    t3 = t2 + _u(rng, 0.7, 1.1) / style.speed
-    t_end = t3 + _tail(rng)
-    seg = standing(_frames(t_end), start, style)
-    t = times(seg.n)
-    e = envelope(t, t0, t1, t2, t3)
+    seg, _, e, _ = _phased(start, style, rng, _u(rng, 0.6, 1.0) / style.speed, p["hold"],
+                           _u(rng, 0.7, 1.1) / style.speed)
     seg.pitch = 0.55 * b * e
     seg.pelvis[:, 2] -= 0.1 * (b / D(80)) * e
     seg.pelvis[:, 1] -= 0.02 * (b / D(80)) * e
@@ -547,14 +554,7 @@ def _build_wave(p: dict, start: Start, style: Style, rng) -> Segment:
     azim = D(_u(rng, 55, 85))
     rate = p["rate"] * style.speed
     amp, beta0 = D(_u(rng, 18, 32)), D(_u(rng, 5, 20))
-    t0 = _lead(rng)
-    t1 = t0 + _u(rng, 0.45, 0.6)
-    t2 = t1 + p["count"] / rate
-    t3 = t2 + _u(rng, 0.45, 0.6)
-    t_end = t3 + _tail(rng)
-    seg = standing(_frames(t_end), start, style)
-    t = times(seg.n)
-    env = envelope(t, t0, t1, t2, t3)
+    seg, t, env, (t1, t2) = _phased(start, style, rng, _u(rng, 0.45, 0.6), p["count"] / rate, _u(rng, 0.45, 0.6))
     beta = beta0 + amp * np.sin(2 * np.pi * rate * (t - t1)) * ramp(t, t1 - 0.25, t1 + 0.05) * (1 - ramp(t, t2, t2 + 0.2))
     for side in _hands(p["hand"]):
         u = np.broadcast_to(spherical(elev, azim, side), (seg.n, 3))
@@ -571,17 +571,8 @@ def _sample_raise_arms(rng, style) -> dict:
 def _build_raise_arms(p: dict, start: Start, style: Style, rng) -> Segment:
     elev, azim = {"up": ((155, 168), (20, 50)), "side": ((82, 100), (80, 95)), "front": ((80, 100), (0, 15))}[p["mode"]]
     elev, azim = D(_u(rng, *elev)), D(_u(rng, *azim))
-    t0 = _lead(rng)
-    t1 = t0 + _u(rng, 0.5, 0.8) / style.speed
-    t2 = t1 + p["hold"]
-    if p["lower"]:
-        t3 = t2 + _u(rng, 0.5, 0.8) / style.speed
-        t_end = t3 + _tail(rng)
-    else:
-        t3 = t_end = t2
-    seg = standing(_frames(t_end), start, style)
-    t = times(seg.n)
-    env = envelope(t, t0, t1, t2, t3) if p["lower"] else ramp(t, t0, t1)
+    seg, _, env, _ = _phased(start, style, rng, _u(rng, 0.5, 0.8) / style.speed, p["hold"],
+                             _u(rng, 0.5, 0.8) / style.speed if p["lower"] else None)
     for side in _hands(p["arms"]):
         u = np.broadcast_to(spherical(elev, azim, side), (seg.n, 3))
         f = np.broadcast_to(spherical(elev + D(8) * (elev < D(150)), azim, side), (seg.n, 3))
@@ -597,14 +588,7 @@ def _build_clap(p: dict, start: Start, style: Style, rng) -> Segment:
     rate = p["rate"] * style.speed
     centre = np.array([0.0, _u(rng, -0.22, -0.1), _u(rng, 0.28, 0.38)])
     s_max, s_min = _u(rng, 0.22, 0.36), 0.035
-    t0 = _lead(rng)
-    t1 = t0 + _u(rng, 0.35, 0.5)
-    t2 = t1 + p["count"] / rate
-    t3 = t2 + _u(rng, 0.35, 0.5)
-    t_end = t3 + _tail(rng)
-    seg = standing(_frames(t_end), start, style)
-    t = times(seg.n)
-    env = envelope(t, t0, t1, t2, t3)
+    seg, t, env, (t1, t2) = _phased(start, style, rng, _u(rng, 0.35, 0.5), p["count"] / rate, _u(rng, 0.35, 0.5))
     inside = (t >= t1) & (t <= t2)
     sep = np.where(inside, s_min + (s_max - s_min) * 0.5 * (1 + np.cos(2 * np.pi * rate * (t - t1))), s_max)
     for side in (LEFT, RIGHT):
