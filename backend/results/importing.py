@@ -1,0 +1,125 @@
+"""Writing a parsed MTurk batch into a study (see backend/results/mturk.py for the expected columns)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import timedelta
+
+from django.db import transaction
+from django.utils import timezone
+
+from backend.raters.models import Assignment, Rater, Task
+from backend.studies.models import Candidate, Item, Study, System
+
+from .mturk import ParseResult
+
+
+class ImportRefused(Exception):
+    def __init__(self, errors):
+        super().__init__("\n".join(errors))
+        self.errors = errors
+
+
+@dataclass
+class ImportReport:
+    tasks_created: int = 0
+    already_imported: int = 0
+    accepted: int = 0
+    rejected: int = 0
+    partial: int = 0
+    items_created: int = 0
+    systems_created: int = 0
+    candidates_created: int = 0
+    raters_created: int = 0
+    skipped_rows: list = field(default_factory=list)
+
+
+def import_batch(study: Study, parsed: ParseResult, source: str = "", create_missing: bool = True,
+                 skip_bad_rows: bool = False) -> ImportReport:
+    """All or nothing unless skip_bad_rows: any row error refuses the whole file and writes nothing.
+    Re-importing the same file is a no-op (rows already imported are recognised by AssignmentId)."""
+    if parsed.file_errors:
+        raise ImportRefused(parsed.file_errors)
+    if parsed.errors and not skip_bad_rows:
+        raise ImportRefused(parsed.errors)
+    report = ImportReport(skipped_rows=list(parsed.errors), partial=parsed.n_partial)
+    problems = []
+    with transaction.atomic():
+        items = {it.external_id: it for it in Item.objects.filter(study=study)}
+        systems = {s.name: s for s in System.objects.all()}
+        cands = {(c.item_id, c.system_id): c for c in Candidate.objects.filter(item__study=study)}
+        for row in parsed.rows:
+            where = f"row {row.line} (AssignmentId {row.assignment_id})"
+            item = items.get(row.item_id)
+            if item is None:
+                if not create_missing:
+                    problems.append(f"{where}: item {row.item_id!r} is not in study {study.slug}")
+                    continue
+                item = Item.objects.create(study=study, external_id=row.item_id, text=row.item_text)
+                items[row.item_id] = item
+                report.items_created += 1
+            shown = []
+            for k, name in enumerate(row.systems):
+                system = systems.get(name)
+                if system is None:
+                    if not create_missing:
+                        problems.append(f"{where}: system {name!r} does not exist")
+                        break
+                    system = System.objects.create(name=name, kind=System.Kind.IMPORTED,
+                                                   description=f"Imported from an MTurk batch ({source})")
+                    systems[name] = system
+                    report.systems_created += 1
+                cand = cands.get((item.id, system.id))
+                if cand is None:
+                    if not create_missing:
+                        problems.append(f"{where}: item {row.item_id!r} has no candidate from {name!r}")
+                        break
+                    cand = Candidate.objects.create(item=item, system=system, text=row.candidates[k])
+                    cands[(item.id, system.id)] = cand
+                    report.candidates_created += 1
+                shown.append(cand.id)
+            else:
+                rater, made = Rater.objects.get_or_create(provider=Study.Provider.MTURK_LEGACY, external_id=row.worker_id)
+                report.raters_created += int(made)
+                assignment, _ = Assignment.objects.get_or_create(
+                    study=study, rater=rater,
+                    defaults={"status": Assignment.Status.COMPLETED, "external": {"mturk": {"assignments": []}}})
+                existing = Task.objects.filter(assignment=assignment, item=item).first()
+                if existing is not None:
+                    if (existing.events or {}).get("mturk", {}).get("assignment_id") == row.assignment_id:
+                        report.already_imported += 1
+                        continue
+                    problems.append(f"{where}: worker {row.worker_id} already has a task for item {row.item_id!r}")
+                    continue
+                submitted = row.submit_time or timezone.now()
+                served = row.accept_time
+                if served is None and row.work_seconds is not None:
+                    served = submitted - timedelta(seconds=row.work_seconds)
+                position = Task.objects.filter(assignment=assignment).count()
+                Task.objects.create(
+                    assignment=assignment, item=item, purpose=Task.Purpose.RATING, position=position,
+                    shown_order=shown, shift=0, first_served_at=served, submitted_at=submitted,
+                    ranking=row.ranking, ranked_candidates=[shown[i] for i in row.ranking], status=row.status,
+                    status_reason=(row.feedback or "rejected on MTurk") if row.status != Task.Status.ACCEPTED else "",
+                    events={"mturk": {"hit_id": row.hit_id, "assignment_id": row.assignment_id,
+                                      "status": row.mturk_status, "work_seconds": row.work_seconds,
+                                      "file": source, "row": row.line}})
+                ext = dict(assignment.external or {})
+                mt = dict(ext.get("mturk") or {})
+                mt["assignments"] = list(mt.get("assignments") or []) + [
+                    {"assignment_id": row.assignment_id, "hit_id": row.hit_id, "status": row.mturk_status}]
+                ext["mturk"] = mt
+                statuses = {a["status"].lower() for a in mt["assignments"]}
+                assignment.external = ext
+                assignment.status = Assignment.Status.COMPLETED
+                assignment.completed_at = max(filter(None, [assignment.completed_at, submitted]))
+                assignment.review = (Assignment.Review.APPROVED if statuses == {"approved"} else
+                                     Assignment.Review.REJECTED if statuses == {"rejected"} else Assignment.Review.PENDING)
+                assignment.save()
+                report.tasks_created += 1
+                report.accepted += int(row.status == Task.Status.ACCEPTED)
+                report.rejected += int(row.status != Task.Status.ACCEPTED)
+        if problems and not skip_bad_rows:
+            transaction.set_rollback(True)
+            raise ImportRefused(problems)
+        report.skipped_rows += problems
+    return report

@@ -1,0 +1,54 @@
+"""python manage.py export_study SLUG --out DIR — the results page's exports, written offline."""
+from pathlib import Path
+
+from django.core.management.base import BaseCommand, CommandError
+
+from backend.results import exports, figures, service
+from backend.studies.models import Study
+
+
+class Command(BaseCommand):
+    help = "Write a study's exports (rankings, summary, paper tables, snapshot, figures) to a folder."
+
+    def add_arguments(self, parser):
+        parser.add_argument("slug")
+        parser.add_argument("--out", required=True, help="folder to write into (created if missing)")
+        parser.add_argument("--no-figures", action="store_true", help="skip the SVG/PNG figures")
+
+    def handle(self, *args, **o):
+        study = Study.objects.filter(slug=o["slug"]).first()
+        if study is None:
+            raise CommandError(f"no study with slug {o['slug']!r}")
+        out = Path(o["out"])
+        out.mkdir(parents=True, exist_ok=True)
+        result, sd = service.get_results(study, inline=True)
+        if result.status != result.Status.DONE:
+            raise CommandError(f"aggregation failed: {result.error}")
+        payload = result.payload
+        written = []
+
+        def write(name, content):
+            path = out / name
+            if isinstance(content, bytes):
+                path.write_bytes(content)
+            else:
+                path.write_text(content, encoding="utf-8")
+            written.append(name)
+
+        write("rankings.csv", exports.rankings_csv(study))
+        write("rankings.json", exports.rankings_json(study))
+        write("snapshot.json", exports.snapshot_json(study, sd.params))
+        if payload.get("summary") and payload.get("win"):
+            write("summary.csv", exports.summary_csv(payload))
+            write("summary.json", exports.summary_json(payload))
+            for style in ("histogram", "pairwise"):
+                write(f"paper_{style}.csv", exports.paper_csv(payload, style))
+                write(f"paper_{style}.tex", exports.paper_latex(payload, style))
+        if not o["no_figures"]:
+            for name in figures.available(payload):
+                fig = figures.build(payload, name)
+                write(f"{name}.svg", figures.standalone_svg(figures.to_svg(fig, name)))
+                write(f"{name}.png", figures.to_png(fig))
+        for m in payload.get("messages", []):
+            self.stdout.write(f"note: {m['text']}")
+        self.stdout.write(self.style.SUCCESS(f"wrote {len(written)} files to {out}: {', '.join(written)}"))

@@ -1,0 +1,52 @@
+"""`web`-queue Celery tasks (the backend's Celery app autodiscovers this module)."""
+from __future__ import annotations
+
+import logging
+import time
+
+from celery import shared_task
+
+log = logging.getLogger(__name__)
+
+
+@shared_task(bind=True, name="backend.results.aggregate_study", acks_late=True)
+def aggregate_study(self, study_id: int, fingerprint: str, params: dict | None = None) -> dict:
+    """Aggregate a study into its AggregateResult row, reporting PROGRESS {done, total} as the bootstrap
+    advances. `params` are the analysis parameters of the page that queued it (so the worker's own
+    settings do not matter). Idempotent: a row already done is left alone. If the data changed after
+    queueing, the current data are aggregated under their own fingerprint and the stale queued row is
+    removed (the page then reloads onto the newer result)."""
+    from backend.studies.models import Study
+
+    from .loading import load_study
+    from .models import AggregateResult
+    from .service import analysis_params, run_and_store
+
+    study = Study.objects.get(pk=study_id)
+    sd = load_study(study, params or analysis_params(study))
+    if sd.fingerprint != fingerprint:
+        AggregateResult.objects.filter(study=study, fingerprint=fingerprint,
+                                       status__in=[AggregateResult.Status.QUEUED, AggregateResult.Status.RUNNING]).delete()
+    row, _ = AggregateResult.objects.get_or_create(study=study, fingerprint=sd.fingerprint,
+                                                   defaults={"n_rankings": sd.n_accepted})
+    if row.status == AggregateResult.Status.DONE:
+        return {"status": "done", "fingerprint": row.fingerprint, "skipped": True}
+    if self.request.id and row.task_id != self.request.id:
+        row.task_id = self.request.id
+        row.save(update_fields=["task_id"])
+    last = {"t": 0.0}
+
+    def progress(done: int, total: int):
+        row.done, row.total = done, total
+        now = time.monotonic()
+        if done < total and now - last["t"] < 0.25:
+            return
+        last["t"] = now
+        try:
+            self.update_state(state="PROGRESS", meta={"done": done, "total": total})
+        except Exception as exc:  # noqa: BLE001 — a result-backend hiccup must not lose the aggregation
+            log.warning("progress update failed: %s", exc)  # the row below still records progress
+        AggregateResult.objects.filter(pk=row.pk).update(done=done, total=total)
+
+    run_and_store(row, sd, progress=progress)
+    return {"status": row.status, "fingerprint": row.fingerprint, "requested": fingerprint, "seconds": row.seconds}

@@ -1,0 +1,312 @@
+"""The results page, its figures, exports, metric upload and progress endpoint (researchers only)."""
+from __future__ import annotations
+
+import logging
+from functools import wraps
+
+from django.contrib import messages
+from django.contrib.auth.decorators import login_required
+from django.core.exceptions import PermissionDenied
+from django.http import Http404, HttpResponse, JsonResponse
+from django.shortcuts import get_object_or_404, redirect, render
+from django.urls import NoReverseMatch, reverse
+from django.utils.safestring import mark_safe
+from django.views.decorators.http import require_POST
+
+from backend.studies.models import Study
+
+from . import exports, figures, service
+from .metric_upload import parse_and_store
+from .models import AggregateResult, MetricScore
+
+FIGURE_TEXT = {
+    "rank_distribution": ("Rank distribution", "rank histogram",
+                          ("For each system, the share of the accepted rankings that placed it 1st, 2nd, … — the figure "
+                          "the TM2T/T2M papers report.")),
+    "mean_rank": ("Mean rank with confidence intervals", "mean rank",
+                  "Mean position (1 = best) with 95% cluster-bootstrap intervals (raters and items resampled)."),
+    "pl_worth": ("Plackett–Luce worth with confidence intervals", "Plackett–Luce worth",
+                 ("Worth under the fitted Plackett–Luce model, shown as the probability of being ranked first, with "
+                 "95% cluster-bootstrap intervals; the centred log-worths are in the table.")),
+    "win_rate": ("Pairwise win rates", "pairwise win rate",
+                 ("Share of the rankings listing both systems that put the row system above the column system "
+                 "(every ranking contributes all its pairs; the two cells of a pair sum to 100%).")),
+    "cd_diagram": ("Critical-difference diagram", "Friedman average rank over items",
+                   ("Average within-item rank (each item's raters averaged first); systems joined by a bar are not "
+                   "significantly different by the Nemenyi test.")),
+    "agreement": ("Rater agreement", "Kendall's W and leave-one-out τ",
+                  ("Left: Kendall's W among each item's raters (chance level ≈ 1/k). Right: each rater's mean Kendall "
+                  "τ with the consensus of the other raters of the same items.")),
+    "position_bias": ("Position bias", "first place by display position",
+                      ("How often the candidate shown at each display position was ranked first; with randomised or "
+                      "counterbalanced orders this should be flat.")),
+    "metric_agreement": ("Human vs automatic metrics", "Kendall τ, human vs metric",
+                         ("Kendall τ between the human ordering (mean rank) and each metric's ordering: averaged over "
+                         "items, and over the systems' overall scores.")),
+}
+EXPORTS = {
+    "rankings.csv": ("text/csv", "Raw rankings (one row per task, CSV)"),
+    "rankings.json": ("application/json", "Raw rankings (JSON)"),
+    "summary.csv": ("text/csv", "Per-system summary with CIs (CSV)"),
+    "summary.json": ("application/json", "Per-system summary with CIs and tests (JSON)"),
+    "paper_histogram.csv": ("text/csv", "Paper table, rank-histogram style (CSV)"),
+    "paper_histogram.tex": ("text/plain", "Paper table, rank-histogram style (LaTeX)"),
+    "paper_pairwise.csv": ("text/csv", "Paper table, pairwise-preference style (CSV)"),
+    "paper_pairwise.tex": ("text/plain", "Paper table, pairwise-preference style (LaTeX)"),
+    "snapshot.json": ("application/json", "Frozen study snapshot with content hash (JSON)"),
+}
+log = logging.getLogger(__name__)
+PAYLOAD_EXPORTS = {"summary.csv", "summary.json", "paper_histogram.csv", "paper_histogram.tex",
+                   "paper_pairwise.csv", "paper_pairwise.tex"}
+REVIEW_URLS = [("review:assignment", "pk"), ("review:assignment", "assignment_id"), ("review:assignment_detail", "pk"),
+               ("review:detail", "pk"), ("review:list", None), ("review:index", None)]
+
+
+def researcher_required(view):
+    @wraps(view)
+    @login_required
+    def wrapped(request, *args, **kwargs):
+        if not request.user.is_staff:
+            raise PermissionDenied("Results are for researchers (staff accounts).")
+        return view(request, *args, **kwargs)
+
+    return wrapped
+
+
+def reverse_or_none(name, **kwargs):
+    try:
+        return reverse(name, kwargs=kwargs)
+    except NoReverseMatch:
+        return None
+
+
+def review_url(study, assignment_id):
+    """Link to the researcher's review of an assignment, when the review pages exist."""
+    for name, key in REVIEW_URLS:
+        kwargs = {"slug": study.slug}
+        if key:
+            kwargs[key] = assignment_id
+        url = reverse_or_none(name, **kwargs)
+        if url:
+            return url if key else f"{url}#assignment-{assignment_id}"
+    return None
+
+
+def _study(slug):
+    return get_object_or_404(Study, slug=slug)
+
+
+def _rater_rows(study, payload):
+    stats = {r["rater"]: r for r in payload.get("raters") or []}
+    rows = []
+    for r, meta in enumerate(payload.get("raters_meta") or []):
+        st = (payload.get("per_rater_status") or {}).get(str(r), {})
+        att = (payload.get("attention") or {}).get(str(r), {})
+        s = stats.get(r, {})
+        excluded = {k: v for k, v in st.items() if k not in ("accepted", "pending")}
+        flags = []
+        if s.get("tau") is not None and s["tau"] < 0:
+            flags.append("disagrees with the consensus")
+        if s.get("time_z") is not None and s["time_z"] < -2:
+            flags.append("much faster than others")
+        if att.get("failed"):
+            flags.append("failed an attention check")
+        rows.append({"index": r, "label": meta["label"], "review": meta["review"], "assignment_id": meta["assignment_id"],
+                     "review_url": review_url(study, meta["assignment_id"]), "accepted": st.get("accepted", 0),
+                     "excluded": sum(excluded.values()), "excluded_detail": excluded, "pending": st.get("pending", 0),
+                     "att_passed": att.get("passed", 0), "att_failed": att.get("failed", 0),
+                     "tau": s.get("tau"), "n_tau": s.get("n_tau", 0), "median_seconds": s.get("median_seconds"),
+                     "time_z": s.get("time_z"), "flags": flags})
+    rows.sort(key=lambda x: (x["tau"] is None, x["tau"] if x["tau"] is not None else 0, x["label"]))
+    return rows
+
+
+def _figure_n(payload, name):
+    if name == "cd_diagram":
+        return f"{payload['friedman']['n_items']} items ({payload['n_complete']} complete rankings)"
+    if name in ("agreement", "position_bias"):
+        n = (payload.get("kendall_w") or {}).get("n_rankings") if name == "agreement" else payload["position_bias"]["n_rankings"]
+        return f"{n} complete rankings"
+    return f"{payload['n_rankings']} accepted rankings"
+
+
+def build_context(study, result: AggregateResult, sd) -> dict:
+    ctx = {"study": study, "result": result, "n_accepted": sd.n_accepted, "n_excluded": sd.n_excluded,
+           "status_counts": sd.status_counts, "n_pending": sd.status_counts.get("pending", 0),
+           "study_url": reverse_or_none("studies:detail", slug=study.slug),
+           "review_index_url": reverse_or_none("review:list", slug=study.slug) or reverse_or_none("review:index", slug=study.slug),
+           "inline_limit": service.inline_limit()}
+    excluded = [{"label": label, "count": sd.status_counts.get(s, 0)} for s, label in service.EXCLUDED_STATUSES]
+    ctx["excluded"] = excluded
+    n_att = sum(v["passed"] + v["failed"] for v in sd.attention.values())
+    ctx["attention_total"] = n_att
+    ctx["attention_failed"] = sum(v["failed"] for v in sd.attention.values())
+    if result.status != AggregateResult.Status.DONE:
+        return ctx
+    p = result.payload
+    ctx["payload"] = p
+    meta = p.get("systems_meta") or []
+    ctx["messages_list"] = p.get("messages", [])
+    ctx["has_comparison"] = bool(p.get("summary")) and bool(p.get("win"))
+    order = figures._ranked_order(p) if ctx["has_comparison"] else []
+    rows = {r["system"]: r for r in p.get("summary") or []}
+    ctx["summary"] = [{**rows[j], "name": meta[j]["name"], "kind": meta[j]["kind_label"]} for j in order]
+    ctx["never_ranked"] = [p["labels"][j] for j in p.get("never_ranked", []) if j < len(meta)]
+    figs = []
+    for name in figures.available(p):
+        title, aggregate, text = FIGURE_TEXT[name]
+        svg = (result.figures or {}).get(name)
+        if not svg:
+            continue
+        figs.append({"name": name, "title": title, "aggregate": aggregate, "text": text, "n": _figure_n(p, name),
+                     "svg": mark_safe(svg),
+                     "svg_url": reverse("results:figure", kwargs={"slug": study.slug, "name": name, "fmt": "svg"}),
+                     "png_url": reverse("results:figure", kwargs={"slug": study.slug, "name": name, "fmt": "png"})})
+    ctx["figures"] = figs
+    labels = p["labels"]
+    ctx["wilcoxon"] = [{**t, "a_name": labels[t["a"]], "b_name": labels[t["b"]]} for t in p.get("wilcoxon") or []]
+    fr = p.get("friedman")
+    ctx["friedman"] = fr
+    ctx["kendall_w"] = p.get("kendall_w")
+    pb = p.get("position_bias")
+    if pb:
+        ctx["position_rows"] = [{"k": k + 1, "first": pb["first_share"][k], "mean_rank": pb["mean_rank"][k]}
+                                for k in range(pb["n_positions"])]
+    ctx["position_bias"] = pb
+    ctx["metric_rows"] = p.get("metrics") or []
+    ctx["metric_names"] = sorted(set(MetricScore.objects.filter(study=study).values_list("metric", flat=True)))
+    ctx["raters"] = _rater_rows(study, p)
+    ctx["exports"] = [{"name": n, "label": label, "url": reverse("results:export", kwargs={"slug": study.slug, "name": n}),
+                       "available": n not in PAYLOAD_EXPORTS or ctx["has_comparison"]}
+                      for n, (_, label) in EXPORTS.items()]
+    ctx["bootstrap"] = p.get("bootstrap")
+    ctx["pl"] = p.get("pl")
+    return ctx
+
+
+@researcher_required
+def results_page(request, slug):
+    study = _study(slug)
+    result, sd = service.get_results(study)
+    return render(request, "results/page.html", build_context(study, result, sd))
+
+
+@researcher_required
+@require_POST
+def compute(request, slug):
+    """Aggregate here and now (e.g. no `web` worker is running)."""
+    study = _study(slug)
+    result, _ = service.get_results(study, inline=True)
+    if result.status == AggregateResult.Status.FAILED:
+        messages.error(request, f"Aggregation failed: {result.error}")
+    return redirect("results:detail", slug=slug)
+
+
+@researcher_required
+def progress(request, slug):
+    study = _study(slug)
+    qs = AggregateResult.objects.filter(study=study)
+    rid = request.GET.get("result")
+    row = qs.filter(pk=rid).first() if rid and rid.isdigit() else qs.first()
+    if row is None:
+        # The row was superseded (the data changed while it waited): reloading shows the current state.
+        return JsonResponse({"status": "superseded" if rid else "none", "ready": bool(rid), "done": 0, "total": 0,
+                             "fraction": 0.0})
+    done, total = row.done, row.total
+    if row.status in (AggregateResult.Status.QUEUED, AggregateResult.Status.RUNNING) and row.task_id:
+        try:
+            from celery.result import AsyncResult
+
+            info = AsyncResult(row.task_id).info
+            if isinstance(info, dict) and "done" in info:
+                done, total = max(done, int(info["done"])), int(info.get("total") or total)
+        except Exception as exc:  # noqa: BLE001 — the stored row's progress is enough
+            log.debug("no live progress for %s: %s", row.task_id, exc)
+    return JsonResponse({"status": row.status, "ready": row.status == AggregateResult.Status.DONE,
+                         "failed": row.status == AggregateResult.Status.FAILED, "error": row.error,
+                         "done": done, "total": total, "fraction": (done / total) if total else 0.0,
+                         "n_rankings": row.n_rankings})
+
+
+def _done_payload(study):
+    result, sd = service.get_results(study, inline=True)
+    if result.status != AggregateResult.Status.DONE:
+        raise Http404(f"aggregation failed: {result.error}")
+    return result, sd
+
+
+@researcher_required
+def figure(request, slug, name, fmt):
+    study = _study(slug)
+    if fmt not in ("svg", "png") or name not in figures.FIGURES:
+        raise Http404("unknown figure")
+    result, _ = _done_payload(study)
+    if name not in figures.available(result.payload):
+        raise Http404("this figure is not available for this study yet")
+    if fmt == "svg":
+        svg = (result.figures or {}).get(name) or figures.to_svg(figures.build(result.payload, name), name)
+        resp = HttpResponse(figures.standalone_svg(svg), content_type="image/svg+xml")
+    else:
+        resp = HttpResponse(figures.to_png(figures.build(result.payload, name)), content_type="image/png")
+    resp["Content-Disposition"] = f'attachment; filename="{study.slug}-{name}.{fmt}"'
+    return resp
+
+
+@researcher_required
+def export(request, slug, name):
+    study = _study(slug)
+    if name not in EXPORTS:
+        raise Http404("unknown export")
+    ctype, _ = EXPORTS[name]
+    if name == "rankings.csv":
+        body = exports.rankings_csv(study)
+    elif name == "rankings.json":
+        body = exports.rankings_json(study)
+    elif name == "snapshot.json":
+        body = exports.snapshot_json(study, service.analysis_params(study))
+    else:
+        result, _ = _done_payload(study)
+        p = result.payload
+        if not (p.get("summary") and p.get("win")):
+            msg = " ".join(m["text"] for m in p.get("messages", [])) or "Nothing to compare yet."
+            return HttpResponse(f"Not available yet: {msg}\n", status=409, content_type="text/plain; charset=utf-8")
+        style = "histogram" if "histogram" in name else "pairwise"
+        body = {"summary.csv": lambda: exports.summary_csv(p), "summary.json": lambda: exports.summary_json(p),
+                "paper_histogram.csv": lambda: exports.paper_csv(p, style),
+                "paper_pairwise.csv": lambda: exports.paper_csv(p, style),
+                "paper_histogram.tex": lambda: exports.paper_latex(p, style),
+                "paper_pairwise.tex": lambda: exports.paper_latex(p, style)}[name]()
+    resp = HttpResponse(body, content_type=f"{ctype}; charset=utf-8")
+    resp["Content-Disposition"] = f'attachment; filename="{study.slug}-{name}"'
+    return resp
+
+
+@researcher_required
+@require_POST
+def upload_metrics(request, slug):
+    study = _study(slug)
+    f = request.FILES.get("scores")
+    if f is None:
+        messages.error(request, "Choose a CSV file with columns item, system, metric, value.")
+        return redirect("results:detail", slug=slug)
+    if f.size > service.setting("MAX_UPLOAD_BYTES", 50 * 1024 * 1024):
+        messages.error(request, "That file is larger than the upload limit.")
+        return redirect("results:detail", slug=slug)
+    res = parse_and_store(study, f.read(), direction=request.POST.get("direction", "auto"))
+    if res.errors:
+        shown = res.errors[:10]
+        more = f" … and {len(res.errors) - 10} more" if len(res.errors) > 10 else ""
+        messages.error(request, "Nothing was stored. " + " | ".join(shown) + more)
+    else:
+        messages.success(request, f"Stored {res.stored} scores for {', '.join(res.metrics)}.")
+    return redirect(reverse("results:detail", kwargs={"slug": slug}) + "#metrics")
+
+
+@researcher_required
+@require_POST
+def delete_metric(request, slug):
+    study = _study(slug)
+    metric = request.POST.get("metric", "")
+    n, _ = MetricScore.objects.filter(study=study, metric=metric).delete()
+    messages.success(request, f"Deleted {n} scores of {metric}." if n else f"No scores named {metric!r}.")
+    return redirect(reverse("results:detail", kwargs={"slug": slug}) + "#metrics")
