@@ -45,7 +45,17 @@ def test_run_script_serves_seeded_study(tmp_path, redis_url):
         assert login_status == 200
         output = (tmp_path / "run.log").read_text()
         assert "Researcher login: researcher /" in output
-        assert "models@" in output and "web@" in output  # both Celery workers started
+        # Both Celery workers (models queue and web queue) answer on the platform's Redis.
+        from celery import Celery
+
+        probe = Celery(broker=redis_url, backend=redis_url)
+        names: set[str] = set()
+        for _ in range(60):
+            names |= {name.split("@")[0] for reply in probe.control.ping(timeout=1.0) for name in reply}
+            if {"models", "web"} <= names:
+                break
+        assert {"models", "web"} <= names, output[-3000:]
+        assert probe.send_task("worker.ping", queue="models").get(timeout=30) == "pong"
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         try:
