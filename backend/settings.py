@@ -112,6 +112,10 @@ WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 
 # Uploads: motion files and caption tables. Bigger requests are refused with a clear message.
 MAX_UPLOAD_BYTES = int(os.environ.get("MAX_UPLOAD_BYTES", str(50 * 1024 * 1024)))
+# A zip may unpack to at most this much in all (zip-bomb guard); unset: 4 x MAX_UPLOAD_BYTES.
+MAX_UNPACKED_BYTES = int(os.environ["MAX_UNPACKED_BYTES"]) if os.environ.get("MAX_UNPACKED_BYTES") else None
+# Uploads wait here between an import's preview and its confirmation (at most an hour).
+IMPORT_STAGING_DIR = Path(os.environ.get("IMPORT_STAGING_DIR", VAR / "import-staging"))
 DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 FILE_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 

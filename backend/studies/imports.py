@@ -48,7 +48,7 @@ STAGING_MAX_AGE_S = 3600
 
 def max_unpacked_bytes() -> int:
     """A zip may unpack to at most this many bytes in all (zip-bomb guard)."""
-    return int(getattr(settings, "MAX_UNPACKED_BYTES", 4 * settings.MAX_UPLOAD_BYTES))
+    return settings.MAX_UNPACKED_BYTES or 4 * settings.MAX_UPLOAD_BYTES
 
 
 @dataclass
@@ -658,7 +658,7 @@ def _delete_files(files):
 # --- staging between preview and confirm -----------------------------------------------------------------
 # The upload waits outside media storage and the database, under a random token bound to the session.
 def staging_dir() -> Path:
-    path = Path(getattr(settings, "IMPORT_STAGING_DIR", Path(settings.VAR) / "import-staging"))
+    path = Path(settings.IMPORT_STAGING_DIR)
     path.mkdir(parents=True, exist_ok=True)
     return path
 
