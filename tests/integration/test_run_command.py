@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.integration.conftest import _free_port
+from tests.services import free_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
@@ -24,7 +24,7 @@ def _get(url: str) -> tuple[int, str]:
 
 
 def test_run_script_serves_seeded_study(tmp_path, redis_url):
-    port = _free_port()
+    port = free_port()
     env = {**os.environ, "MOTIONEVAL_VAR": str(tmp_path), "REDIS_URL": redis_url, "PORT": str(port)}
     env.pop("DATABASE_URL", None)
     log = open(tmp_path / "run.log", "w")
