@@ -119,16 +119,20 @@ def study_detail(request, slug):
     })
 
 
+def _status_change(request, slug, change, refused: str, done: str):
+    """Publish or close: `change(study)` returns the problems that refused it (empty: done)."""
+    problems = change(get_object_or_404(Study, slug=slug))
+    if problems:
+        messages.error(request, f"{refused}: " + "; ".join(problems) + ".")
+    else:
+        messages.success(request, done)
+    return redirect("studies:detail", slug=slug)
+
+
 @require_POST
 @researcher_required
 def study_publish(request, slug):
-    study = get_object_or_404(Study, slug=slug)
-    problems = publishing.publish(study)
-    if problems:
-        messages.error(request, "Not published: " + "; ".join(problems) + ".")
-    else:
-        messages.success(request, "The study is live: raters can start now.")
-    return redirect("studies:detail", slug=slug)
+    return _status_change(request, slug, publishing.publish, "Not published", "The study is live: raters can start now.")
 
 
 @require_POST
@@ -157,13 +161,8 @@ def study_gold(request, slug):
 @require_POST
 @researcher_required
 def study_close(request, slug):
-    study = get_object_or_404(Study, slug=slug)
-    problems = publishing.close(study)
-    if problems:
-        messages.error(request, "Not closed: " + "; ".join(problems) + ".")
-    else:
-        messages.success(request, "Closed: no new tasks are handed out. Results stay available.")
-    return redirect("studies:detail", slug=slug)
+    return _status_change(request, slug, publishing.close, "Not closed",
+                          "Closed: no new tasks are handed out. Results stay available.")
 
 
 @researcher_required
