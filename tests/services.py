@@ -48,8 +48,7 @@ def start_worker(app, app_module: str, queue: str, redis_url: str, logfile: Path
          "-n", f"test-{queue}-{os.getpid()}@%h", "--loglevel=INFO", f"--logfile={logfile}"],
         cwd=ROOT, env=env,
     )
-    app.conf.broker_url = redis_url
-    app.conf.result_backend = redis_url
+    point_app_at(app, redis_url)
     deadline = time.time() + 60
     while time.time() < deadline:
         if proc.poll() is not None:
@@ -61,6 +60,17 @@ def start_worker(app, app_module: str, queue: str, redis_url: str, logfile: Path
             time.sleep(0.2)
     proc.kill()
     raise RuntimeError(f"celery worker for queue {queue} did not answer within 60 s")
+
+
+def point_app_at(app, broker_url: str, result_backend: str | None = None):
+    """Re-point a Celery app of this process at another broker, dropping its cached connections, producer
+    pool and result backend (Celery caches all three on first use)."""
+    app.conf.broker_url = broker_url
+    app.conf.result_backend = result_backend or broker_url
+    app._pool = None
+    app.__dict__.get("amqp") and setattr(app.__dict__["amqp"], "_producer_pool", None)
+    app._backend_cache = None
+    app._local.backend = None
 
 
 def stop(proc: subprocess.Popen, timeout: float = 20):

@@ -14,6 +14,7 @@ from django.views.decorators.http import require_http_methods, require_POST
 
 from backend.studies import previews
 from backend.studies.models import MotionClip
+from backend.workers import QueueUnavailable
 from worker.motion import clip_format
 
 IMMUTABLE = "public, max-age=31536000, immutable"
@@ -148,5 +149,8 @@ def preview_status(request, uid):
 @staff_member_required
 def preview_request(request, uid):
     clip = get_object_or_404(MotionClip, uid=uid)
-    result = previews.request_preview(clip)
+    try:
+        result = previews.request_preview(clip)
+    except QueueUnavailable as exc:
+        return JsonResponse({"error": f"The preview was not queued: {exc}."}, status=503)
     return JsonResponse({"task_id": result.id, "status_url": reverse("clips:preview", args=[clip.uid])}, status=202)

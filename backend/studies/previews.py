@@ -5,15 +5,19 @@ imports pyrender. Paths in the message are media-storage names; the worker resol
 MEDIA_ROOT (the same shared volume).
 """
 import json
+import time
 
 from celery.result import AsyncResult
 from django.core.files.base import ContentFile
 from django.core.files.storage import default_storage
 
+from backend import workers
 from backend.celery import app
 
 TASK_NAME = "worker.render_preview"
 FORMATS = ("mp4", "gif", "png")
+# A render still waiting in the queue after this long makes the status ask whether any worker is alive.
+STALL_SECONDS = 15
 
 
 def preview_prefix(clip) -> str:
@@ -38,12 +42,12 @@ def request_preview(clip, formats=FORMATS, size: int = 480) -> AsyncResult:
     unknown = set(formats) - set(FORMATS)
     if unknown:
         raise ValueError(f"unknown preview formats: {sorted(unknown)}")
-    result = app.send_task(TASK_NAME, args=[clip.joints.name, clip.skeleton, preview_prefix(clip)],
-                           kwargs={"formats": list(formats), "size": int(size)}, queue="models")
+    result = workers.send(TASK_NAME, args=[clip.joints.name, clip.skeleton, preview_prefix(clip)],
+                          kwargs={"formats": list(formats), "size": int(size)})
     name = _task_record_name(clip)
     if default_storage.exists(name):
         default_storage.delete(name)
-    default_storage.save(name, ContentFile(json.dumps({"task_id": result.id}).encode()))
+    default_storage.save(name, ContentFile(json.dumps({"task_id": result.id, "queued_at": time.time()}).encode()))
     return result
 
 
@@ -55,9 +59,10 @@ def preview_status(clip) -> dict:
     if default_storage.exists(name):
         try:
             with default_storage.open(name) as f:
-                task_id = json.load(f)["task_id"]
-        except (ValueError, KeyError, OSError):
-            task_id = None
+                record = json.load(f)
+            task_id, queued_at = record["task_id"], float(record.get("queued_at", 0))
+        except (ValueError, KeyError, OSError, TypeError):
+            task_id, queued_at = None, 0.0
         if task_id:
             result = AsyncResult(task_id, app=app)
             status["state"] = result.state
@@ -66,6 +71,8 @@ def preview_status(clip) -> dict:
                 status["done"], status["total"] = int(info.get("done", 0)), int(info.get("total", 0))
             elif result.state == "FAILURE":
                 status["error"] = str(info)
+            elif result.state == "PENDING" and time.time() - queued_at > STALL_SECONDS and not workers.models_workers():
+                status["error"] = f"No model worker is running, so the render is still waiting: {workers.START_HINT}."
     if status["state"] in ("NONE", "PENDING") and formats["mp4"]:
         status["state"] = "SUCCESS"  # rendered earlier; the result itself may have expired
     return status

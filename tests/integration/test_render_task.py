@@ -58,8 +58,10 @@ def test_backend_request_preview_by_task_name(models_worker, redis_url, settings
     from worker.render.preview import media_root
 
     assert media_root().resolve() == settings.MEDIA_ROOT.resolve()  # both sides agree by default
-    backend_app.conf.broker_url = redis_url
-    backend_app.conf.result_backend = redis_url
+    from tests.services import point_app_at
+
+    old = backend_app.conf.broker_url, backend_app.conf.result_backend
+    point_app_at(backend_app, redis_url)
     buf = io.BytesIO()
     np.save(buf, walking_figure("kit", 10))
     clip = MotionClip(skeleton="kit", fps=12.5, n_frames=10, n_joints=21, sha256="0" * 64)
@@ -72,6 +74,7 @@ def test_backend_request_preview_by_task_name(models_worker, redis_url, settings
         r = Client().get(reverse("clips:video", args=[clip.uid]))
         assert r.status_code == 200 and b"ftyp" in b"".join(r.streaming_content)[:16]
     finally:
+        point_app_at(backend_app, *old)
         clip.joints.delete(save=False)
         for ext in ("mp4", "png", "task.json"):
             (settings.MEDIA_ROOT / f"previews/{clip.uid}.{ext}").unlink(missing_ok=True)
