@@ -15,7 +15,7 @@ def send(name: str, *, args=(), kwargs=None, queue: str = "models"):
     """send_task by name, turning broker failures into QueueUnavailable with the reason."""
     try:
         return app.send_task(name, args=list(args), kwargs=kwargs or {}, queue=queue, retry=False)
-    except Exception as exc:  # noqa: BLE001 - kombu/redis raise many kinds; the message says which
+    except Exception as exc:  # kombu and redis raise many kinds; the message says which
         raise QueueUnavailable(f"the task queue at {app.conf.broker_url} is not reachable ({exc})") from exc
 
 

@@ -56,7 +56,7 @@ def start_worker(app, app_module: str, queue: str, redis_url: str, logfile: Path
         try:
             if ready(app) if ready else app.control.ping(timeout=0.5):
                 return proc
-        except Exception:
+        except Exception:  # noqa: BLE001 - not up yet: any broker or timeout error means try again
             time.sleep(0.2)
     proc.kill()
     raise RuntimeError(f"celery worker for queue {queue} did not answer within 60 s")

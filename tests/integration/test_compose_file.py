@@ -11,7 +11,8 @@ pytestmark = pytest.mark.skipif(shutil.which("docker-compose") is None,
 
 
 def compose(*args) -> subprocess.CompletedProcess:
-    return subprocess.run(["docker-compose", "-f", "docker-compose.yml", *args], cwd=ROOT, capture_output=True, text=True)
+    return subprocess.run(["docker-compose", "-f", "docker-compose.yml", *args], cwd=ROOT, capture_output=True, text=True,
+                          check=False)
 
 
 def test_compose_file_is_valid():

@@ -27,9 +27,9 @@ def test_run_script_serves_seeded_study(tmp_path, redis_url):
     port = free_port()
     env = {**os.environ, "MOTIONEVAL_VAR": str(tmp_path), "REDIS_URL": redis_url, "PORT": str(port)}
     env.pop("DATABASE_URL", None)
-    log = open(tmp_path / "run.log", "w")
-    proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    with open(tmp_path / "run.log", "w") as log:
+        proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
     try:
         deadline = time.time() + 240
         status = None
@@ -62,4 +62,3 @@ def test_run_script_serves_seeded_study(tmp_path, redis_url):
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
-        log.close()
