@@ -5,6 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 mkdir -p artifacts
+.venv/bin/ruff check backend worker tests bench
 if [ -f frontend/package.json ]; then (cd frontend && npm test --silent); fi
 .venv/bin/python -m pytest "$@"
 PG_URL=${TEST_POSTGRES_URL:-postgres://postgres@127.0.0.1:5432/motioneval}
