@@ -174,7 +174,8 @@ def text_inputs(texts: list[str], vectorizer: WordVectorizer) -> tuple[torch.Ten
 def generate(texts, n_samples: int = 1, *, checkpoint: str = registry.DEFAULT_TEXT2MOTION, top_k: int = 100,
              temperature: float = 1.0, seed: int | None = None, max_tokens: int = 49, device=None
              ) -> list[list[np.ndarray]]:
-    """``n_samples`` motions per text, as joints (4·n_tokens, J, 3) float32 (metres, 20 fps for HumanML3D).
+    """``n_samples`` motions per text, as joints (4·n_tokens, J, 3) float32 in metres (HumanML3D 20 fps,
+    KIT-ML 12.5 fps).
 
     Official sampling: top-k 100, at most 49 tokens (196 frames), a motion ends at the first step whose most
     likely token is eos. ``temperature`` divides the logits (1 = official); ``seed`` makes the result
@@ -197,5 +198,5 @@ def generate(texts, n_samples: int = 1, *, checkpoint: str = registry.DEFAULT_TE
         raise GenerationError("the model ends the motion before its first token for "
                               + ", ".join(f"text {i} ({texts[i][:60]!r})" for i in empty) + "; rephrase it")
     feats = decoding.tokens_to_features(vq, ids, pipe.tokenizer.mean, pipe.tokenizer.std)
-    joints = [features_to_joints(f, pipe.skeleton) for f in feats]
+    joints = [features_to_joints(f, pipe.skeleton) for f in feats]  # metres (KIT-ML features are in mm)
     return [joints[i * n_samples:(i + 1) * n_samples] for i in range(len(texts))]

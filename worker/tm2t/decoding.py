@@ -24,6 +24,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from worker.motion.dataset import denormalise, normalise
+
 from .motion2text import TEXT_EOS, TEXT_SOS
 
 
@@ -39,7 +41,7 @@ def top_k_filter(logits: torch.Tensor, k: int | None) -> torch.Tensor:
     return logits.masked_fill(logits < kth, float("-inf"))
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def sample(model, state, n: int, *, sos: int, eos: int, pad: int, max_tokens: int, top_k: int | None = None,
            temperature: float = 1.0, seed: int | None = None, greedy: bool = False) -> list[list[int]]:
     """Sample (or, with ``greedy``, take the argmax of) up to ``max_tokens`` tokens after sos for each of the
@@ -85,7 +87,7 @@ def _inverse_cdf(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     return torch.where(total[:, 0] > 0, idx, probs.argmax(-1))
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def beam_search(model, state, n: int, *, sos: int, eos: int, beam_size: int = 2, max_len: int = 30,
                 alpha: float = 0.7) -> list[list[int]]:
     """Official beam search, batched over the n rows of ``state`` (one decoder row per row); ``max_len``
@@ -147,6 +149,7 @@ def motion_source(token_lists: list[list[int]], n_codes: int, device) -> torch.T
     return src.to(device)
 
 
+@torch.inference_mode()
 def captions(m2t, token_lists: list[list[int]], *, method: str = "beam", beam_size: int = 2, max_len: int = 30,
              alpha: float = 0.7, top_k: int | None = 3, temperature: float = 1.0, seed: int | None = None,
              batch_size: int = 64, cached: bool = True) -> list[list[int]]:
@@ -171,6 +174,7 @@ def captions(m2t, token_lists: list[list[int]], *, method: str = "beam", beam_si
     return out
 
 
+@torch.inference_mode()
 def motion_tokens(t2m, word_embs: torch.Tensor, cap_lens: torch.Tensor, n_samples: int = 1, *,
                   top_k: int | None = 100, temperature: float = 1.0, seed: int | None = None,
                   max_tokens: int = 49) -> list[list[int]]:
@@ -185,7 +189,7 @@ def motion_tokens(t2m, word_embs: torch.Tensor, cap_lens: torch.Tensor, n_sample
                   top_k=top_k, temperature=temperature, seed=seed)
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def features_to_tokens(vq, features: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
                        batch_size: int = 32) -> list[list[int]]:
     """Raw features (T, dim_pose) → motion tokens, as the official tokenisation: normalise with the
@@ -199,7 +203,7 @@ def features_to_tokens(vq, features: list[np.ndarray], mean: np.ndarray, std: np
         width = lengths[chunk[0]]
         x = np.zeros((len(chunk), width, vq.cfg.dim_pose), dtype=np.float32)
         for j, i in enumerate(chunk):
-            x[j, : lengths[i]] = (features[i][: lengths[i]] - mean) / std
+            x[j, : lengths[i]] = normalise(features[i][: lengths[i]], mean, std)
         lens = torch.tensor([lengths[i] for i in chunk], device=device)
         ids = vq.encode(torch.from_numpy(x).to(device), lens).cpu()
         for j, i in enumerate(chunk):
@@ -207,7 +211,7 @@ def features_to_tokens(vq, features: list[np.ndarray], mean: np.ndarray, std: np
     return out
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def tokens_to_features(vq, token_lists: list[list[int]], mean: np.ndarray, std: np.ndarray,
                        batch_size: int = 32) -> list[np.ndarray]:
     """Motion tokens (codes only) → raw features (unit_length · n, dim_pose) float32, decoded by the
@@ -226,5 +230,5 @@ def tokens_to_features(vq, token_lists: list[list[int]], mean: np.ndarray, std: 
         lens = torch.tensor([lengths[i] for i in chunk], device=device)
         x = vq.decode(ids.to(device), lens).cpu().numpy()
         for j, i in enumerate(chunk):
-            out[i] = (x[j, : lengths[i] * unit] * std + mean).astype(np.float32)
+            out[i] = denormalise(x[j, : lengths[i] * unit], mean, std).astype(np.float32)
     return out

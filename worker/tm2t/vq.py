@@ -11,7 +11,8 @@ Parameter names follow the official ``VQEncoderV3`` / ``Quantizer`` / ``VQDecode
 
 The encoder sees the features without their last 4 dims (foot contacts); the decoder predicts all of them
 (contacts are just its last 4 channels). Inputs and outputs are (B, T, C); the convolutions are channels
-first inside.
+first inside. Each nearest ×2 up-sampling and the convolution after it run as one polyphase step
+(``upsample_conv``): the same result without convolving every column twice.
 
 Batches of clips of different lengths are exact: with ``lengths`` given, every layer's output is zeroed past
 each clip's own length, which is what the zero padding of each convolution sees when the clip is run alone.
@@ -86,7 +87,7 @@ def init_weight(m: nn.Module) -> None:
 
 def _mask(x: torch.Tensor, lengths: torch.Tensor | None) -> torch.Tensor:
     """Zero the time steps of (B, C, T) at or past each row's length."""
-    if lengths is None:
+    if lengths is None or bool((lengths >= x.shape[-1]).all()):
         return x
     keep = torch.arange(x.shape[-1], device=x.device)[None, :] < lengths[:, None]
     return x * keep[:, None, :].to(x.dtype)
@@ -106,20 +107,36 @@ class ResBlock(nn.Module):
         return x + _mask(self.model[2](h), lengths)
 
 
+def upsample_conv(x: torch.Tensor, conv: nn.Conv1d) -> torch.Tensor:
+    """conv(Upsample(×2, nearest)(x)) for a k3/s1/p1 convolution, without building the doubled input: every
+    input column appears twice, so output 2t is w0·x[t-1] + (w1+w2)·x[t] and output 2t+1 is
+    (w0+w1)·x[t] + w2·x[t+1] — two 2-tap convolutions, a third fewer multiplications."""
+    w, b = conv.weight, conv.bias
+    even = F.conv1d(F.pad(x, (1, 0)), torch.stack([w[..., 0], w[..., 1] + w[..., 2]], -1), b)
+    odd = F.conv1d(F.pad(x, (0, 1)), torch.stack([w[..., 0] + w[..., 1], w[..., 2]], -1), b)
+    return torch.stack([even, odd], -1).flatten(-2)
+
+
 def _run(main: nn.Sequential, x: torch.Tensor, lengths: torch.Tensor | None) -> torch.Tensor:
     """Run the layers of an encoder or decoder, keeping every intermediate zero past each row's length."""
     x = _mask(x, lengths)
-    for layer in main:
+    layers = list(main)
+    i = 0
+    while i < len(layers):
+        layer = layers[i]
         if isinstance(layer, ResBlock):
             x = layer(x, lengths)
-            continue
-        x = layer(x)
-        if lengths is not None:
+        elif isinstance(layer, nn.Upsample):  # fused with the convolution after it
+            x, i = upsample_conv(x, layers[i + 1]), i + 1
+        else:
+            x = layer(x)
+        if lengths is not None and not isinstance(layer, ResBlock):
             if isinstance(layer, nn.Conv1d) and layer.stride[0] == 2:
                 lengths = lengths // 2
             elif isinstance(layer, nn.Upsample):
                 lengths = lengths * 2
             x = _mask(x, lengths)
+        i += 1
     return x
 
 

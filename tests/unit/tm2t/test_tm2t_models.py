@@ -8,7 +8,7 @@ import torch
 from worker.tm2t.motion2text import MotionToText, MotionToTextConfig, sinusoid_table
 from worker.tm2t.text2motion import TextToMotion, TextToMotionConfig
 from worker.tm2t.text2motion_transformer import TextToMotionTransformer, TextToMotionTransformerConfig
-from worker.tm2t.vq import VQConfig, VQTokenizer
+from worker.tm2t.vq import VQConfig, VQTokenizer, upsample_conv
 
 
 def n_params(module):
@@ -72,6 +72,14 @@ def test_quantizer_nearest_code_straight_through_and_commitment():
     z_q.sum().backward()
     assert torch.allclose(z.grad, torch.ones_like(z))  # straight-through
     assert q.beta == 1.0 and VQConfig.paper().beta == 1.0
+
+
+def test_upsample_conv_equals_upsample_then_conv():
+    torch.manual_seed(0)
+    conv = torch.nn.Conv1d(6, 5, 3, 1, 1)
+    x = torch.randn(2, 6, 7)
+    expected = conv(torch.nn.functional.interpolate(x, scale_factor=2, mode="nearest"))
+    assert torch.allclose(upsample_conv(x, conv), expected, atol=1e-6)
 
 
 def test_vq_batched_with_lengths_equals_alone():

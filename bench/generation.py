@@ -1,0 +1,192 @@
+"""TM2T generation speed on this machine, paper-sized models with random weights.
+
+    .venv/bin/python bench/generation.py            # 300 samples / captions (a few minutes on 2 cores)
+    .venv/bin/python bench/generation.py --quick    # 40
+
+Prints, from one run:
+- text→motion (seq2seq + VQ decoder + features → joints), N samples: batched vs one at a time (the official
+  scripts generate one text at a time), and an official-style one-at-a-time loop that re-projects the
+  attention keys/values of the text at every step as the official decoder does;
+- motion→text beam search (beam 2, max 30), N captions: batched vs one at a time, with the key/value cache vs
+  the official re-decoding of the whole prefix;
+- the FLOPs of each run (counted by torch.utils.flop_counter on the batched run) next to the fp32 matrix-
+  multiply rate measured here, i.e. how far each run is from this machine's limit.
+With random weights eos is almost never the most likely token, so every motion runs to 49 tokens and every
+caption to 30 positions: the longest case. Inputs are random word vectors and random token sequences
+(lengths as in HumanML3D: captions of 5–22 tokens, clips of 10–49 tokens).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from worker.motion.features import features_to_joints
+from worker.tm2t import decoding
+from worker.tm2t.motion2text import MotionToText, MotionToTextConfig
+from worker.tm2t.text2motion import TextToMotion, TextToMotionConfig
+from worker.tm2t.vq import VQConfig, VQTokenizer
+
+
+def matmul_rate(n: int = 2048, reps: int = 10) -> float:
+    """Best-of-3 fp32 GFLOP/s of an n×n matrix product."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = 0.0
+    for _ in range(3):
+        t = time.perf_counter()
+        for _ in range(reps):
+            a @ b
+        best = max(best, 2 * n ** 3 * reps / (time.perf_counter() - t) / 1e9)
+    return best
+
+
+def timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t
+
+
+def flops(fn) -> float:
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops()
+
+
+# --- text → motion ----------------------------------------------------------------------------------------
+
+def t2m_batched(t2m, vq, mean, std, embs, lens, seed=0):
+    ids = decoding.motion_tokens(t2m, embs, lens, top_k=100, seed=seed)
+    feats = decoding.tokens_to_features(vq, ids, mean, std)
+    return [features_to_joints(f) for f in feats]
+
+
+def t2m_one_at_a_time(t2m, vq, mean, std, embs, lens, seed=0):
+    out = []
+    for i in range(len(lens)):
+        out += t2m_batched(t2m, vq, mean, std, embs[i:i + 1, : lens[i]], lens[i:i + 1], seed + i)
+    return out
+
+
+@torch.no_grad()
+def t2m_official_style(t2m, vq, mean, std, embs, lens, seed=0):
+    """One text at a time, the official decoder step: W_k and W_v of the text are recomputed at every step."""
+    dec, n = t2m.motion_decoder_step, t2m.cfg.n_codes
+    out = []
+    for i in range(len(lens)):
+        gen = torch.Generator().manual_seed(seed + i)
+        enc_seq, enc_last = t2m.text_encoder(embs[i:i + 1, : lens[i]], lens[i:i + 1])
+        hidden = list(dec.z2init(enc_last).split(dec.hidden_size, -1))
+        token, ids = torch.tensor([n]), []
+        for _ in range(49):
+            att = dec.att_layer.attend(hidden[-1], dec.att_layer.W_k(enc_seq), dec.att_layer.W_v(enc_seq), None)
+            h = dec.att_linear(torch.cat([att, dec.input_emb(token)], -1))
+            for j, cell in enumerate(dec.gru):
+                h = hidden[j] = cell(h, hidden[j])
+            logits = decoding.top_k_filter(dec.trg_word_prj(h), 100)
+            if logits.argmax(-1).item() == n + 1:
+                break
+            probs = torch.softmax(logits, -1)
+            probs[:, n:] = 0
+            token = torch.multinomial(probs, 1, generator=gen)[:, 0]
+            ids.append(token.item())
+        feats = decoding.tokens_to_features(vq, [ids], mean, std)
+        out.append(features_to_joints(feats[0]))
+    return out
+
+
+# --- motion → text ----------------------------------------------------------------------------------------
+
+def m2t_batched(m2t, tokens, cached=True):
+    return decoding.captions(m2t, tokens, method="beam", beam_size=2, max_len=30, cached=cached)  # 64 a batch
+
+
+def m2t_one_at_a_time(m2t, tokens, cached=True):
+    return [decoding.captions(m2t, [t], method="beam", beam_size=2, max_len=30, cached=cached)[0] for t in tokens]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="40 samples/captions instead of 300")
+    ap.add_argument("-n", type=int, default=None, help="samples and captions (default 300, --quick 40)")
+    ap.add_argument("--official-subset", type=int, default=None,
+                    help="clips for the official-style (uncached, one at a time) caption run, scaled up to n "
+                         "(default n/10, at least 10)")
+    args = ap.parse_args()
+    n = args.n or (40 if args.quick else 300)
+    subset = args.official_subset or max(10, n // 10)
+    torch.set_grad_enabled(False)
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    print(f"TM2T generation bench: n={n}, torch {torch.__version__}, {torch.get_num_threads()} threads, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    rate = matmul_rate()
+    print(f"fp32 matmul (2048², best of 3): {rate:.0f} GFLOP/s\n")
+
+    vq = VQTokenizer(VQConfig.paper()).eval()
+    t2m = TextToMotion(TextToMotionConfig.paper()).eval()
+    m2t = MotionToText(MotionToTextConfig.paper()).eval()
+    mean, std = np.zeros(263, np.float32), np.ones(263, np.float32)
+
+    rows = []
+
+    def report(name, seconds, done, useful, base=None):
+        """done: FLOPs this run computes; useful: FLOPs of the batched, cached run (the work itself)."""
+        rows.append((name, seconds, done, useful, base))
+
+    # text → motion
+    lens = torch.from_numpy(rng.integers(5, 23, size=n))
+    embs = torch.randn(n, 22, 300)
+    motions, t_batch = timed(lambda: t2m_batched(t2m, vq, mean, std, embs, lens))
+    n_frames = sum(len(m) for m in motions)
+    f_t2m = flops(lambda: t2m_batched(t2m, vq, mean, std, embs, lens))
+    _, t_single = timed(lambda: t2m_one_at_a_time(t2m, vq, mean, std, embs, lens))
+    k = max(10, n // 10)
+    _, t_off = timed(lambda: t2m_official_style(t2m, vq, mean, std, embs[:k], lens[:k]))
+    t_off *= n / k
+    f_off = flops(lambda: t2m_official_style(t2m, vq, mean, std, embs[:k], lens[:k])) * n / k
+    print(f"text→motion: {n} samples, {n_frames} frames ({n_frames / n:.0f} per sample), "
+          f"{f_t2m / 1e12:.2f} TFLOP ({f_t2m / n / 1e9:.2f} GFLOP per sample)")
+    report("t2m batched", t_batch, f_t2m, f_t2m)
+    report("t2m one at a time", t_single, f_t2m, f_t2m, t_batch)
+    report(f"t2m official-style one at a time (measured on {k}, ×{n / k:g})", t_off, f_off, f_t2m, t_batch)
+
+    # motion → text
+    tokens = [rng.integers(0, 1024, size=int(m)).tolist() for m in rng.integers(10, 50, size=n)]
+    caps, t_cached = timed(lambda: m2t_batched(m2t, tokens))
+    f_cached = flops(lambda: m2t_batched(m2t, tokens))
+    _, t_uncached = timed(lambda: m2t_batched(m2t, tokens, cached=False))
+    f_uncached = flops(lambda: m2t_batched(m2t, tokens, cached=False))
+    _, t_cached_single = timed(lambda: m2t_one_at_a_time(m2t, tokens))
+    _, t_official = timed(lambda: m2t_one_at_a_time(m2t, tokens[:subset], cached=False))
+    t_official *= n / subset
+    words = sum(len(c) for c in caps)
+    print(f"motion→text beam 2: {n} captions, {words / n:.0f} words each; "
+          f"{f_cached / 1e12:.2f} TFLOP with the cache, {f_uncached / 1e12:.2f} TFLOP re-decoding the prefix")
+    report("m2t batched, cached", t_cached, f_cached, f_cached)
+    report("m2t batched, uncached", t_uncached, f_uncached, f_cached, t_cached)
+    report("m2t one at a time, cached", t_cached_single, f_cached, f_cached, t_cached)
+    report(f"m2t one at a time, uncached = official (measured on {subset}, ×{n / subset:g})", t_official,
+           f_uncached, f_cached, t_cached)
+
+    print(f"\n{'run':<66} {'seconds':>8} {'× slower':>9} {'GFLOP/s':>8} {'× limit':>8}")
+    for name, seconds, done, useful, base in rows:
+        slower = f"{seconds / base:.1f}" if base else "1"
+        limit = seconds / (useful / (rate * 1e9))
+        print(f"{name:<66} {seconds:8.2f} {slower:>9} {done / seconds / 1e9:8.0f} {limit:8.2f}")
+    print("(GFLOP/s: FLOPs the run computes per second; × limit: its time over the time the useful work, the\n"
+          " batched run's FLOPs, takes at the matmul rate)")
+    t2m_limit = t_batch / (f_t2m / (rate * 1e9))
+    print(f"\ntargets: t2m batched vs one at a time {t_single / t_batch:.1f}× (≥ 5), "
+          f"cached vs uncached beam search {t_uncached / t_cached:.1f}× batched, "
+          f"{t_official / t_cached_single:.1f}× one at a time (≥ 5), "
+          f"t2m {n} samples at {t2m_limit:.1f}× the FLOP limit (≤ 3)")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
