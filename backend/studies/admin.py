@@ -1,5 +1,6 @@
 """Django admin for the study domain: what a researcher needs when the pages don't go far enough."""
 from django.contrib import admin, messages
+from django.db import models
 from django.db.models import Count, Q
 from django.urls import reverse
 from django.utils.html import format_html
@@ -99,6 +100,7 @@ class CandidateAdmin(admin.ModelAdmin):
 
 @admin.register(Study)
 class StudyAdmin(admin.ModelAdmin):
+    formfield_overrides = {models.URLField: {"assume_scheme": "https"}}
     list_display = ["title", "slug", "kind", "status", "n_items", "provider", "owner", "created_at", "page"]
     list_filter = ["status", "kind", "provider", "requires_qualification"]
     search_fields = ["title", "slug", "instructions"]
