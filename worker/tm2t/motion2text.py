@@ -16,7 +16,6 @@ The building blocks here (attention, layers, decoder, caches) are shared with te
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -118,10 +117,10 @@ class MultiHeadAttention(nn.Module):
         if group > 1:
             q = q.view(b // group, group, self.n_head, length, self.d_k).transpose(1, 2)
             q = q.reshape(b // group, self.n_head, group * length, self.d_k)
-        scores = torch.matmul(q / math.sqrt(self.d_k), k.transpose(-2, -1))
-        if mask is not None:
-            scores = scores.masked_fill(mask == 0, -1e9)
-        out = torch.matmul(self.dropout(F.softmax(scores, dim=-1)), v)
+        # softmax(q·kᵀ/√d_k) with masked keys left out, dropout on the weights: the official attention (its
+        # -1e9 fill and this kernel's exclusion agree: no row here is ever fully masked)
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask.bool(),
+                                             dropout_p=self.dropout.p if self.training else 0.0)
         if group > 1:
             out = out.view(b // group, self.n_head, group, length, self.d_k).transpose(1, 2)
         out = out.reshape(b, self.n_head, length, self.d_k).transpose(1, 2).reshape(b, length, d)

@@ -149,6 +149,28 @@ def test_motion2text_kit_has_three_layers():
     assert len(m.state_dict()) == 131
 
 
+def test_attention_is_the_official_computation():
+    """jadore801120 MultiHeadAttention as TM2T has it: biased projections, q/√d_k·kᵀ, masked_fill(-1e9),
+    softmax, ·v, fc, + residual, LayerNorm(eps 1e-6)."""
+    torch.manual_seed(0)
+    mha = MotionToText(MotionToTextConfig.demo()).decoder.layer_stack[0].enc_attn.eval()
+    q, kv = torch.randn(3, 5, 128), torch.randn(3, 7, 128)
+    mask = torch.ones(3, 1, 7, dtype=torch.bool)
+    mask[1, :, 4:] = False
+    mask[2, :, 1:] = False
+    n, d = mha.n_head, mha.d_k
+
+    def split(x, w):
+        return w(x).view(x.shape[0], x.shape[1], n, d).transpose(1, 2)
+
+    attn = torch.matmul(split(q, mha.w_qs) / d ** 0.5, split(kv, mha.w_ks).transpose(2, 3))
+    attn = torch.softmax(attn.masked_fill(mask.unsqueeze(1) == 0, -1e9), dim=-1)
+    out = torch.matmul(attn, split(kv, mha.w_vs)).transpose(1, 2).contiguous().view(3, 5, -1)
+    expected = torch.nn.functional.layer_norm(mha.fc(out) + q, (128,), mha.layer_norm.weight, mha.layer_norm.bias,
+                                              eps=1e-6)
+    assert torch.allclose(mha(q, kv, mask), expected, atol=1e-5)
+
+
 def test_sinusoid_table_official_formula():
     pe = sinusoid_table(100, 512)
     pos, i = 37, 5
