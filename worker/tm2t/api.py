@@ -45,7 +45,7 @@ class GenerationError(RuntimeError):
     """The model produced nothing usable (e.g. a motion ended before its first token)."""
 
 
-KINDS = {"motion2text": ("motion2text",), "text2motion": ("text2motion", "text2motion_transformer")}
+TASK_KINDS = {"motion2text": ("motion2text",), "text2motion": ("text2motion", "text2motion_transformer")}
 
 
 @dataclass
@@ -62,7 +62,7 @@ class Pipeline:
 def pipeline(name: str, task: str, device=None) -> Pipeline:
     """The models behind checkpoint ``name`` for ``task`` (motion2text or text2motion), loaded once per process
     and device (reloaded when the checkpoint file changes)."""
-    entry = registry.find(name, kind=KINDS[task])
+    entry = registry.find(name, kind=TASK_KINDS[task])
     stamp = (entry.path / "model" / "finest.tar").stat().st_mtime_ns
     return _load_pipeline(entry, task, str(device or decoding.default_device()), stamp)
 
@@ -70,7 +70,7 @@ def pipeline(name: str, task: str, device=None) -> Pipeline:
 @functools.lru_cache(maxsize=4)
 def _load_pipeline(entry: registry.Entry, task: str, device: str, _stamp: int) -> Pipeline:
     ckpt = checkpoints.load(entry.path, device=device)
-    if ckpt.kind not in KINDS[task]:
+    if ckpt.kind not in TASK_KINDS[task]:
         raise checkpoints.CheckpointError(f"{entry.name}: is a {ckpt.kind} checkpoint, not a {task} model")
     tok = checkpoints.load(registry.tokenizer_for(entry).path, kind="tokenizer", device=device)
     cfg = ckpt.model.cfg
@@ -105,8 +105,6 @@ def _as_features(clip, skeleton, i: int) -> np.ndarray:
         if sk != skeleton:
             raise InputError(f"{name}: {sk.name} joints ({sk.n_joints}), but the model works on {skeleton.name} "
                              f"({skeleton.n_joints} joints)")
-        if len(joints) < 2:
-            raise InputError(f"{name}: {len(joints)} frames")
         return joints_to_features(joints, skeleton)
     features, sk = validate_features(arr, name=name)
     if sk != skeleton:
