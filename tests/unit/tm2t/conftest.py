@@ -12,7 +12,7 @@ from worker.tm2t.vq import VQConfig, VQTokenizer
 WORDS = ["sos", "eos", "unk", "a", "man", "person", "walk", "forward", "turn", "left", "jump", "the", "and"]
 
 
-@pytest.fixture(autouse=True, scope="session")
+@pytest.fixture(autouse=True)
 def _one_thread():
     """The tiny models here are all overhead: one thread avoids OpenMP hand-offs on a busy two-core box."""
     before = torch.get_num_threads()
