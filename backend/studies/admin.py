@@ -145,20 +145,19 @@ class StudyAdmin(admin.ModelAdmin):
             return "—"
         return format_html('<a href="{}">open</a>', reverse("studies:detail", args=[obj.slug]))
 
+    def _change_status(self, request, queryset, change, refused: str, done: str):
+        """Publish or close each selected study; `change(study)` returns the problems that refused it."""
+        for study in queryset:
+            problems = change(study)
+            if problems:
+                self.message_user(request, f"{study}: {refused}: {'; '.join(problems)}", messages.ERROR)
+            else:
+                self.message_user(request, f"{study}: {done}.", messages.SUCCESS)
+
     @admin.action(description="Publish (checks items and candidates, builds attention checks)")
     def publish_studies(self, request, queryset):
-        for study in queryset:
-            problems = publishing.publish(study)
-            if problems:
-                self.message_user(request, f"{study}: not published: {'; '.join(problems)}", messages.ERROR)
-            else:
-                self.message_user(request, f"{study}: live.", messages.SUCCESS)
+        self._change_status(request, queryset, publishing.publish, "not published", "live")
 
     @admin.action(description="Close (no new tasks)")
     def close_studies(self, request, queryset):
-        for study in queryset:
-            problems = publishing.close(study)
-            if problems:
-                self.message_user(request, f"{study}: {'; '.join(problems)}", messages.WARNING)
-            else:
-                self.message_user(request, f"{study}: closed.", messages.SUCCESS)
+        self._change_status(request, queryset, publishing.close, "not closed", "closed")
