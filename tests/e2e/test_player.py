@@ -16,6 +16,7 @@ from PIL import Image
 from playwright.sync_api import expect
 
 from backend.studies.playback_rules import check_full_playback
+from tests.clipdata import patched_header
 from worker.motion import clip_format
 from worker.render.synthetic import walking_figure
 
@@ -345,17 +346,6 @@ def test_unfinished_playback_is_refused_by_the_server_rule(site):
     assert check_full_playback(events, ["main"])
 
 
-def _patched_header(data: bytes, **fields) -> bytes:
-    import zlib
-
-    names = ["magic", "version", "skeleton", "flags", "t", "j", "res", "fps", "scale", "ox", "oy", "oz", "crc"]
-    values = dict(zip(names, clip_format.HEADER.unpack_from(data)))
-    values.update(fields)
-    payload = data[clip_format.HEADER_SIZE:]
-    values["crc"] = zlib.crc32(payload)
-    return clip_format.HEADER.pack(*[values[k] for k in names]) + payload
-
-
 def test_bad_clips_show_a_clear_error_and_the_good_one_still_plays(site, screenshot):
     good = clip_format.encode(WALK[:40], "humanml3d", 20)
     corrupted = bytearray(good)
@@ -365,7 +355,7 @@ def test_bad_clips_show_a_clear_error_and_the_good_one_still_plays(site, screens
     cases = {
         "truncated": (site.raw("/clips/truncated.mclip", good[:2000]), "truncated: expected 5320 bytes, got 2000"),
         "corrupted": (site.raw("/clips/corrupted.mclip", bytes(corrupted)), "corrupted (checksum mismatch)"),
-        "empty": (site.raw("/clips/empty.mclip", _patched_header(good[:clip_format.HEADER_SIZE], t=0)), "no frames"),
+        "empty": (site.raw("/clips/empty.mclip", patched_header(good[:clip_format.HEADER_SIZE], t=0)), "no frames"),
         "nan": (site.raw("/clips/nan.mclip", clip_format.encode(nan, "humanml3d", 20, invalid="mark")),
                 "missing (NaN) positions (first at frame 7)"),
         "refused": (site.raw("/clips/refused.mclip", "This clip cannot be played: the clip contains NaN.", 422,

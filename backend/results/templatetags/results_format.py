@@ -29,24 +29,23 @@ def pct(v, digits=1):
     return DASH if f is None else f"{100 * f:.{int(digits)}f}%"
 
 
-@register.filter
-def ci(pair, digits=2):
+def _interval(pair, digits, scale=1.0, suffix=""):
     if not pair or len(pair) != 2:
         return ""
     lo, hi = _num(pair[0]), _num(pair[1])
     if lo is None or hi is None:
         return "no CI"
-    return f"[{lo:.{int(digits)}f}, {hi:.{int(digits)}f}]"
+    return f"[{scale * lo:.{int(digits)}f}, {scale * hi:.{int(digits)}f}]{suffix}"
+
+
+@register.filter
+def ci(pair, digits=2):
+    return _interval(pair, digits)
 
 
 @register.filter
 def pct_ci(pair, digits=1):
-    if not pair or len(pair) != 2:
-        return ""
-    lo, hi = _num(pair[0]), _num(pair[1])
-    if lo is None or hi is None:
-        return "no CI"
-    return f"[{100 * lo:.{int(digits)}f}, {100 * hi:.{int(digits)}f}]%"
+    return _interval(pair, digits, scale=100, suffix="%")
 
 
 @register.filter

@@ -1,9 +1,9 @@
 import struct
-import zlib
 
 import numpy as np
 import pytest
 
+from tests.clipdata import patched_header
 from worker.motion import clip_format as cf
 from worker.render.synthetic import walking_figure
 
@@ -58,16 +58,6 @@ def test_encoder_refuses_bad_skeleton_and_fps():
         cf.encode(np.zeros((1, 1, 3)), "kit", 0)
 
 
-def _patched(data: bytes, **fields) -> bytes:
-    """Rewrite header fields and fix the checksum, as a buggy (not a corrupting) writer would."""
-    names = ["magic", "version", "skeleton", "flags", "t", "j", "res", "fps", "scale", "ox", "oy", "oz", "crc"]
-    values = dict(zip(names, cf.HEADER.unpack_from(data)))
-    values.update(fields)
-    payload = data[cf.HEADER_SIZE:]
-    values["crc"] = zlib.crc32(payload)
-    return cf.HEADER.pack(*[values[n] for n in names]) + payload
-
-
 @pytest.fixture
 def good():
     return cf.encode(walking_figure("humanml3d", 10), "humanml3d", 20)
@@ -91,11 +81,11 @@ def test_bad_magic_and_version(good):
     with pytest.raises(cf.ClipFormatError, match="magic"):
         cf.decode(b"PK\x03\x04" + good[4:])
     with pytest.raises(cf.ClipFormatError, match="version 9"):
-        cf.decode(_patched(good, version=9))
+        cf.decode(patched_header(good, version=9))
 
 
 def test_zero_frames_header(good):
-    empty = _patched(good[: cf.HEADER_SIZE], t=0)
+    empty = patched_header(good[: cf.HEADER_SIZE], t=0)
     with pytest.raises(cf.ClipFormatError, match="no frames"):
         cf.decode(empty)
 
