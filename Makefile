@@ -1,5 +1,5 @@
 # Thin entry points; each target calls a script that also works on its own.
-.PHONY: run test setup bench lint compose-check
+.PHONY: run test setup bench lint compose-check load
 
 run:        ## serve the platform on http://127.0.0.1:8000 (SQLite, local Redis, workers, demo model)
 	scripts/run.sh
@@ -16,5 +16,9 @@ bench:      ## benchmark scripts; each prints ratios against a baseline measured
 lint:
 	.venv/bin/ruff check backend worker tests bench
 
-compose-check:
-	docker-compose -f docker-compose.yml config -q
+compose-check:  ## validate docker-compose.yml (placeholders stand in for the required secrets not set in the shell)
+	SECRET_KEY=$${SECRET_KEY:-placeholder} ALLOWED_HOSTS=$${ALLOWED_HOSTS:-example.org} \
+	POSTGRES_PASSWORD=$${POSTGRES_PASSWORD:-placeholder} docker-compose -f docker-compose.yml config -q
+
+load:       ## 200 simulated raters against gunicorn + PostgreSQL + Redis on loopback (docs/load.md)
+	.venv/bin/python bench/load.py

@@ -1,4 +1,4 @@
-"""Django settings, all read from the environment (see the README's configuration table).
+"""Django settings, all read from the environment (see docs/configuration.md, "Settings").
 
 Defaults give the embedded set-up: SQLite under var/, a local Redis, DEBUG off.
 """
@@ -43,17 +43,21 @@ INSTALLED_APPS = [
     "backend.studies",
     "backend.raters",
     "backend.results",
+    "backend.demo",
+    "backend.generation",
 ]
 
 MIDDLEWARE = [
     "django.middleware.security.SecurityMiddleware",
     "whitenoise.middleware.WhiteNoiseMiddleware",
+    "backend.ratelimit.RateLimitMiddleware",
     "django.contrib.sessions.middleware.SessionMiddleware",
     "django.middleware.common.CommonMiddleware",
     "django.middleware.csrf.CsrfViewMiddleware",
     "django.contrib.auth.middleware.AuthenticationMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    "backend.csp.ContentSecurityPolicyMiddleware",
 ]
 
 ROOT_URLCONF = "backend.urls"
@@ -69,6 +73,7 @@ TEMPLATES = [
                 "django.template.context_processors.request",
                 "django.contrib.auth.context_processors.auth",
                 "django.contrib.messages.context_processors.messages",
+                "backend.csp.nonce",
             ],
         },
     },
@@ -78,6 +83,9 @@ DATABASES = {
     "default": dj_database_url.parse(
         os.environ.get("DATABASE_URL") or f"sqlite:///{VAR / 'motioneval.sqlite3'}",
         conn_max_age=int(os.environ.get("DB_CONN_MAX_AGE", "60")),
+        # A persistent connection the server dropped (restart, pg_terminate_backend) is replaced at the start
+        # of the next request instead of failing it.
+        conn_health_checks=True,
     )
 }
 if DATABASES["default"]["ENGINE"].endswith("sqlite3"):
@@ -110,6 +118,9 @@ STORAGES = {
 }
 WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 
+# Rater requests mark expired tasks abandoned at most this often per study and process (seconds).
+RATER_EXPIRY_INTERVAL = float(os.environ.get("RATER_EXPIRY_INTERVAL", "15"))
+
 # Uploads: motion files and caption tables. Bigger requests are refused with a clear message.
 MAX_UPLOAD_BYTES = int(os.environ.get("MAX_UPLOAD_BYTES", str(50 * 1024 * 1024)))
 # A zip may unpack to at most this much in all (zip-bomb guard); unset: 4 x MAX_UPLOAD_BYTES.
@@ -120,9 +131,29 @@ DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 FILE_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 
 # Celery: the backend only sends task names to the `models` queue and runs its own `web` queue.
+# Rate limits (backend/ratelimit.py, docs/security.md): "N/S" budgets per client (session cookie, else
+# address) and per address; RATE_LIMIT_<SCOPE>[_IP] overrides one, RATE_LIMITS_ENABLED=0 turns all off.
+RATE_LIMITS_ENABLED = _env_bool("RATE_LIMITS_ENABLED", True)
+# The counters live in the default cache: per process unless CACHE_URL names a shared Redis (one count per site).
+CACHES = {"default": {"BACKEND": "django.core.cache.backends.redis.RedisCache", "LOCATION": os.environ["CACHE_URL"]}
+          if os.environ.get("CACHE_URL") else {"BACKEND": "django.core.cache.backends.locmem.LocMemCache"}}
+RATE_LIMIT_PROXY_COUNT = int(os.environ.get("RATE_LIMIT_PROXY_COUNT", "0"))
+RATE_LIMITS = {
+    "login": {"paths": ["/accounts/login/", "/admin/login/"], "methods": ["POST"],
+              "rate": os.environ.get("RATE_LIMIT_LOGIN", "10/5m"), "ip_rate": os.environ.get("RATE_LIMIT_LOGIN_IP", "30/5m")},
+    "rater": {"paths": ["/r/"], "rate": os.environ.get("RATE_LIMIT_RATER", "120/m"),
+              "ip_rate": os.environ.get("RATE_LIMIT_RATER_IP", "1200/m")},
+    "demo": {"paths": ["/demo/"], "json_paths": ["/demo/api/"], "rate": os.environ.get("RATE_LIMIT_DEMO", "60/m"),
+             "ip_rate": os.environ.get("RATE_LIMIT_DEMO_IP", "300/m")},
+}
+
 REDIS_URL = os.environ.get("REDIS_URL", "redis://127.0.0.1:6379/0")
 CELERY_BROKER_URL = REDIS_URL
 CELERY_RESULT_BACKEND = os.environ.get("CELERY_RESULT_BACKEND", REDIS_URL)
+# Queue a pyrender preview (MP4 + poster PNG) for every clip that enters a study (imports, seeding, launch).
+PREVIEWS_ON_IMPORT = _env_bool("MOTIONEVAL_PREVIEWS", default=True)
+# A render not finished after this long (the Celery result has expired by then) is reported as failed.
+PREVIEW_GIVE_UP_SECONDS = int(os.environ.get("PREVIEW_GIVE_UP_SECONDS", str(6 * 3600)))
 
 LOGGING = {
     "version": 1,
@@ -130,3 +161,15 @@ LOGGING = {
     "handlers": {"console": {"class": "logging.StreamHandler"}},
     "root": {"handlers": ["console"], "level": os.environ.get("LOG_LEVEL", "INFO")},
 }
+
+# The visitor demo (backend/demo, docs/demo.md): models by registry name, fair use.
+DEMO_T2M_CHECKPOINT = os.environ.get("DEMO_T2M_CHECKPOINT", "demo/t2m")
+DEMO_M2T_CHECKPOINT = os.environ.get("DEMO_M2T_CHECKPOINT", "demo/m2t")
+DEMO_RATE_LIMIT = int(os.environ.get("DEMO_RATE_LIMIT", "20"))  # new (uncached) requests per visitor per window
+DEMO_RATE_WINDOW_S = int(os.environ.get("DEMO_RATE_WINDOW_S", "600"))
+DEMO_QUEUE_CAP_PER_VISITOR = int(os.environ.get("DEMO_QUEUE_CAP_PER_VISITOR", "2"))  # unfinished requests
+DEMO_QUEUE_CAP = int(os.environ.get("DEMO_QUEUE_CAP", "50"))  # unfinished demo requests from everyone
+DEMO_MAX_PROMPT_CHARS = int(os.environ.get("DEMO_MAX_PROMPT_CHARS", "300"))
+DEMO_MAX_UPLOAD_BYTES = int(os.environ.get("DEMO_MAX_UPLOAD_BYTES", str(5 * 1024 * 1024)))
+DEMO_TRUST_X_FORWARDED_FOR = _env_bool("DEMO_TRUST_X_FORWARDED_FOR")  # behind a reverse proxy only
+DEMO_GALLERY_CLIPS = int(os.environ.get("DEMO_GALLERY_CLIPS", "12"))

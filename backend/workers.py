@@ -11,10 +11,10 @@ class QueueUnavailable(RuntimeError):
     """The broker (Redis) cannot be reached: nothing was queued."""
 
 
-def send(name: str, *, args=(), kwargs=None, queue: str = "models"):
-    """send_task by name, turning broker failures into QueueUnavailable with the reason."""
+def send(name: str, *, args=(), kwargs=None, queue: str = "models", **options):
+    """send_task by name (``options``: link, link_error …), turning broker failures into QueueUnavailable."""
     try:
-        return app.send_task(name, args=list(args), kwargs=kwargs or {}, queue=queue, retry=False)
+        return app.send_task(name, args=list(args), kwargs=kwargs or {}, queue=queue, retry=False, **options)
     except Exception as exc:  # kombu and redis raise many kinds; the message says which
         raise QueueUnavailable(f"the task queue at {app.conf.broker_url} is not reachable ({exc})") from exc
 

@@ -1,16 +1,24 @@
 """Player benchmark in headless Chromium (WebGL on SwiftShader, no GPU), plus the clip-size figures.
 
-    .venv/bin/python bench/player.py [--seconds 6]
+    .venv/bin/python bench/player.py [--seconds 6] [--compare-bundle DIR]
 
 Needs the built bundle (npm run build). Prints the achieved display rate (rAF ticks/s) and drawn
 frames/s for 1 player and for a 6-player synchronised grid, as ratios against a blank page's rAF rate
 measured in the same run, whether the clock kept the clip's 20 fps, and the .mclip size against JSON.
+Each figure is printed with the machine's 1-minute load average taken just before it (software WebGL
+competes with every other process for the CPU), and with the CPU time Chromium's processes spent per
+drawn frame, which depends far less on what else the machine runs than the frame rate does. `--compare-bundle DIR` measures another build of
+rater.js (e.g. the previous commit's) in the same run, interleaved, so the two are compared under the
+same load.
 """
 import argparse
 import gzip
 import json
+import os
 import sys
 from pathlib import Path
+
+import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -38,7 +46,20 @@ def page_html(body: str) -> str:
             f'<script type="module" src="/static/frontend/rater.js"></script></body></html>')
 
 
-def measure(pw, body: str, seconds: float, n_players: int) -> dict:
+def browser_cpu_s() -> float:
+    """CPU seconds used so far by this process's Chromium descendants (browser, GPU, renderer)."""
+    total = 0.0
+    for p in psutil.Process().children(recursive=True):
+        try:
+            if "chrom" in p.name().lower():
+                t = p.cpu_times()
+                total += t.user + t.system
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) -> dict:
     clip = clip_format.encode(walking_figure("humanml3d", 2000, speed=0.6), "humanml3d", 20)
     browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
     try:
@@ -47,17 +68,19 @@ def measure(pw, body: str, seconds: float, n_players: int) -> dict:
         def handle(route):
             path = route.request.url[len(ORIGIN):]
             if path.startswith("/static/frontend/"):
-                return route.fulfill(path=str(BUILD / path.rsplit("/", 1)[1]), content_type="text/javascript")
+                return route.fulfill(path=str(build / path.rsplit("/", 1)[1]), content_type="text/javascript")
             if path.endswith(".mclip"):
                 return route.fulfill(body=clip, content_type=clip_format.MEDIA_TYPE)
             return route.fulfill(body=page_html(body), content_type="text/html")
 
         page.route(f"{ORIGIN}/**", handle)
+        load_before = os.getloadavg()[0]
         page.goto(f"{ORIGIN}/page")
         if n_players:
             page.wait_for_function(f"window.__motionPlayers?.length === {n_players} && "
                                    "__motionPlayers.every(p => p.state.ready)", timeout=30000)
         page.wait_for_timeout(1500)  # shader compile and first frames
+        cpu0 = browser_cpu_s()
         result = page.evaluate("""async (seconds) => {
             const p = window.__motionPlayers?.[0];
             let rafs = 0, t0 = performance.now();
@@ -69,7 +92,9 @@ def measure(pw, body: str, seconds: float, n_players: int) -> dict:
                      clip_frames_per_s: p ? (pos() - f0) / dt : 0,
                      spread: p ? Math.max(...__motionPlayers.map(q => q.frame)) - Math.min(...__motionPlayers.map(q => q.frame)) : 0 };
         }""", seconds)
-        return result
+        cpu = browser_cpu_s() - cpu0
+        frames = result["drawn_per_s"] * seconds or result["raf_per_s"] * seconds
+        return {**result, "load": load_before, "cpu_ms_per_frame": 1000 * cpu / max(frames, 1)}
     finally:
         browser.close()
 
@@ -77,6 +102,8 @@ def measure(pw, body: str, seconds: float, n_players: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--compare-bundle", help="a folder holding another build's rater.js, measured in the same run")
+    ap.add_argument("--repeat", type=int, default=1, help="measure each build this many times")
     args = ap.parse_args()
     s = sizes()
     print("clip size, 196-frame HumanML3D clip (22 joints):")
@@ -90,16 +117,27 @@ def main() -> None:
     one = '<div style="width:640px"><div class="motion-player" data-clip-url="/c.mclip"></div></div>'
     grid = '<div class="motion-grid" data-sync>' + "".join(
         f'<div class="motion-player" data-label="{k}" data-clip-url="/c.mclip"></div>' for k in range(6)) + "</div>"
+    builds = [("this build", BUILD)]
+    if args.compare_bundle:
+        builds.append((f"compared ({args.compare_bundle})", Path(args.compare_bundle)))
+    runs = {}
     with sync_playwright() as pw:
         blank = measure(pw, "<p>blank</p>", args.seconds, 0)
-        single = measure(pw, one, args.seconds, 1)
-        six = measure(pw, grid, args.seconds, 6)
+        for _ in range(args.repeat):
+            for label, build in builds:  # interleaved, so both see the same load
+                runs.setdefault(label, []).append((measure(pw, one, args.seconds, 1, build),
+                                                   measure(pw, grid, args.seconds, 6, build)))
     base = blank["raf_per_s"]
-    print(f"headless Chromium, SwiftShader WebGL, {args.seconds:g} s each; baseline: blank page rAF {base:.1f}/s")
-    for name, r in (("1 player (640x480)", single), ("6 synced players (~300x225 each)", six)):
-        print(f"  {name:<34} rAF {r['raf_per_s']:5.1f}/s ({r['raf_per_s'] / base:.2f}x baseline), "
-              f"drawn {r['drawn_per_s']:5.1f} frames/s, clock {r['clip_frames_per_s']:5.2f} clip frames/s "
-              f"(target 20), spread {r['spread']} frame(s)")
+    print(f"headless Chromium, SwiftShader WebGL, {args.seconds:g} s each; baseline: blank page rAF {base:.1f}/s "
+          f"(CPU {blank['cpu_ms_per_frame']:.1f} ms per rAF tick, load average {blank['load']:.1f})")
+    for label, results in runs.items():
+        print(f" {label}:")
+        for single, six in results:
+            for name, r in (("1 player (640x480)", single), ("6 synced players (~300x225 each)", six)):
+                print(f"  {name:<34} rAF {r['raf_per_s']:5.1f}/s ({r['raf_per_s'] / base:.2f}x baseline), "
+                      f"drawn {r['drawn_per_s']:5.1f} frames/s, clock {r['clip_frames_per_s']:5.2f} clip frames/s "
+                      f"(target 20), spread {r['spread']} frame(s), CPU {r['cpu_ms_per_frame']:4.1f} ms/frame, "
+                      f"load average {r['load']:.1f}")
 
 
 if __name__ == "__main__":

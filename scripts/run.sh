@@ -10,8 +10,13 @@ export CELERY_RESULT_BACKEND=${CELERY_RESULT_BACKEND:-$REDIS_URL}
 pids=()
 cleanup() { kill "${pids[@]}" 2>/dev/null || true; wait 2>/dev/null || true; }
 trap cleanup EXIT INT TERM
-.venv/bin/celery -A worker.celery_app worker -Q models -c 1 -n models@%h --loglevel=INFO & pids+=($!)
-.venv/bin/celery -A backend.celery worker -Q web -c 1 -n web@%h --loglevel=INFO & pids+=($!)
-echo "MotionEval: http://${HOST:-127.0.0.1}:${PORT:-8000}/  (Redis: $REDIS_URL)"
+inst=${MOTIONEVAL_INSTALLATION:-motioneval}
+.venv/bin/celery -A worker.celery_app worker -Q models -c 1 -n "models-$inst@%h" --loglevel=INFO & pids+=($!)
+.venv/bin/celery -A backend.celery worker -Q web -c 1 -n "web-$inst@%h" --loglevel=INFO & pids+=($!)
+# The built-in systems are whatever checkpoints the model worker reports (the demo models by default).
+.venv/bin/python manage.py register_builtin_systems --wait 120 &
+base="http://${HOST:-127.0.0.1}:${PORT:-8000}"
+echo "MotionEval: $base/  researchers: $base/studies/  raters of the example study: $base/r/demo-captions/"
+echo "(Redis: $REDIS_URL; health: $base/health/; stays in the foreground, Ctrl-C stops everything)"
 .venv/bin/gunicorn backend.wsgi --bind "${HOST:-127.0.0.1}:${PORT:-8000}" --workers 2 --threads 4 --access-logfile - & pids+=($!)
 wait -n

@@ -8,7 +8,7 @@ stamp=.venv/.installed-$(cat pyproject.toml requirements.lock | sha256sum | cut 
 if [ ! -f "$stamp" ]; then
   .venv/bin/pip install -q --upgrade pip
   # requirements.lock pins the whole tree; pyproject pins what we use directly.
-  .venv/bin/pip install -q -c requirements.lock -e ".[dev]"
+  .venv/bin/pip install -q -c requirements.lock -e ".[web,worker,dev]"
   rm -f .venv/.installed-*; touch "$stamp"
 fi
 if [ -f frontend/package.json ]; then

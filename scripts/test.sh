@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# The whole test suite: frontend unit tests, then every Python layer on SQLite, then the
-# database-facing tests again on PostgreSQL. Extra arguments go to pytest.
+# The whole test suite with all of its own set-up: Debian packages and services (scripts/system.sh), the
+# Python and npm dependencies (scripts/setup.sh), then lint, the import contracts, the frontend unit tests,
+# every Python layer on SQLite, and the database-facing tests again on PostgreSQL. Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+scripts/system.sh
 scripts/setup.sh
 mkdir -p artifacts
 .venv/bin/ruff check backend worker tests bench
+PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}" .venv/bin/lint-imports  # the boundaries: pyproject.toml [tool.importlinter]
 if [ -f frontend/package.json ]; then (cd frontend && npm test --silent); fi
 .venv/bin/python -m pytest "$@"
 PG_URL=${TEST_POSTGRES_URL:-postgres://postgres@127.0.0.1:5432/motioneval}

@@ -39,13 +39,13 @@ def start_redis(workdir: Path) -> tuple[subprocess.Popen, str]:
 
 
 def start_worker(app, app_module: str, queue: str, redis_url: str, logfile: Path, env: dict | None = None,
-                 ready=None) -> subprocess.Popen:
+                 ready=None, name: str = "") -> subprocess.Popen:
     """`celery -A <app_module> worker -Q <queue>` as a real process on `redis_url`; points `app` (the same
     Celery app, in this process) at that Redis and waits until the worker answers (`ready(app)` or a ping)."""
     env = {**os.environ, "REDIS_URL": redis_url, "CELERY_RESULT_BACKEND": redis_url, **(env or {})}
     proc = subprocess.Popen(
         [sys.executable, "-m", "celery", "-A", app_module, "worker", "-Q", queue, "-c", "1",
-         "-n", f"test-{queue}-{os.getpid()}@%h", "--loglevel=INFO", f"--logfile={logfile}"],
+         "-n", f"test-{queue}{name}-{os.getpid()}@%h", "--loglevel=INFO", f"--logfile={logfile}"],
         cwd=ROOT, env=env,
     )
     point_app_at(app, redis_url)

@@ -1,24 +1,15 @@
 """The model workers' Celery app: queue `models`, JSON only, broker and results on REDIS_URL.
 
 It never imports Django; results go back as Celery results, and the backend's `web` queue stores them.
+Settings (time limits, retries, key prefix per installation) are in celery_config.py, shared with the backend.
 """
-import os
-
 from celery import Celery
 
-REDIS_URL = os.environ.get("REDIS_URL", "redis://127.0.0.1:6379/0")
+from worker import celery_config
 
-app = Celery("motioneval_models", broker=REDIS_URL, backend=os.environ.get("CELERY_RESULT_BACKEND", REDIS_URL))
-app.conf.update(
-    task_serializer="json",
-    result_serializer="json",
-    accept_content=["json"],
-    task_default_queue="models",
-    task_acks_late=True,
-    task_reject_on_worker_lost=True,
-    task_track_started=True,
-    broker_connection_retry_on_startup=True,
-    worker_prefetch_multiplier=1,
-    result_expires=7 * 24 * 3600,
-)
+REDIS_URL = celery_config.REDIS_URL
+
+app = Celery("motioneval_models")
+app.conf.update(celery_config.settings("models"))
 app.autodiscover_tasks(["worker"], related_name="tasks", force=True)
+app.conf.imports = ("worker.demo_tasks",)  # the visitor demo's tasks (worker/demo_tasks.py)

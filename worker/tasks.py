@@ -2,6 +2,9 @@
 so a worker starts fast and the module stays importable anywhere."""
 import time
 
+from celery import signals
+from celery.worker import control
+
 from worker.celery_app import app
 
 
@@ -37,3 +40,69 @@ def render_preview(self, joints_path: str, skeleton: str, out_prefix: str, forma
     if Path(out_prefix).is_absolute():
         return written
     return [f"{out_prefix}{Path(p).suffix}" for p in written]
+
+
+# --- generation (docs/generation.md has the JSON contract) ------------------------------------------------
+
+TRANSIENT = ("OperationalError", "ConnectionError", "TimeoutError", "OutOfMemoryError")  # by name: no torch import
+MAX_RETRIES = 3
+
+
+def _run(task, body, **kwargs) -> dict:
+    """Run a batch body, reporting PROGRESS; transient errors (the broker or a shared file briefly away, the GPU
+    briefly full) are retried with exponential back-off, at most MAX_RETRIES times, anything else fails."""
+    def report(done: int, total: int):
+        task.update_state(state="PROGRESS", meta={"done": done, "total": total})
+
+    try:
+        return body(progress=report, worker=task.request.hostname or "", **kwargs)
+    except Exception as exc:
+        if type(exc).__name__ in TRANSIENT and task.request.retries < MAX_RETRIES:
+            raise task.retry(exc=exc, countdown=2 ** (task.request.retries + 1), max_retries=MAX_RETRIES)
+        raise
+
+
+@signals.worker_ready.connect
+def _warm_inventory(**_):
+    """Import the registry (and torch) in the worker's main process in the background, so the first
+    motioneval_checkpoints broadcast answers within the backend's one-second timeout."""
+    import threading
+
+    threading.Thread(target=lambda: __import__("worker.tm2t.registry"), daemon=True).start()
+
+
+@control.inspect_command(name="motioneval_checkpoints")
+def checkpoints_command(state) -> dict:
+    """Broadcast answer: what this worker can run (docs/generation.md); the health page and the study page ask."""
+    from worker import model_batches
+
+    return model_batches.inventory(state.consumer.hostname)
+
+
+@app.task(name="worker.generate", bind=True)
+def generate(self, checkpoint: str, texts: list, request_ids: list | None = None, n_samples: int = 1,
+             top_k: int = 100, temperature: float = 1.0, seed: int | None = None, max_tokens: int = 49) -> dict:
+    """Text → motion for a batch of texts; motions as int16-millimetre arrays (worker/motion/wire.py)."""
+    from worker import model_batches
+
+    return _run(self, model_batches.generate, checkpoint=checkpoint, texts=texts, request_ids=request_ids,
+                n_samples=n_samples, top_k=top_k, temperature=temperature, seed=seed, max_tokens=max_tokens)
+
+
+@app.task(name="worker.describe", bind=True)
+def describe(self, checkpoint: str, clips: list, method: str = "beam", beam_size: int = 2, top_k: int = 3,
+             temperature: float = 1.0, seed: int | None = None, max_len: int = 30, n_samples: int = 1) -> dict:
+    """Motion → text for a batch of clips (inline arrays or media paths); one caption per clip."""
+    from worker import model_batches
+
+    return _run(self, model_batches.describe, checkpoint=checkpoint, clips=clips, method=method,
+                beam_size=beam_size, top_k=top_k, temperature=temperature, seed=seed, max_len=max_len,
+                n_samples=n_samples)
+
+
+@app.task(name="worker.checkpoints", bind=True)
+def checkpoints(self) -> dict:
+    """The checkpoints this worker can run (the same answer as the motioneval_checkpoints broadcast)."""
+    from worker import model_batches
+
+    return model_batches.inventory(self.request.hostname or "")

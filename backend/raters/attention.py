@@ -1,4 +1,4 @@
-"""Attention checks built automatically from the study's own media (platform_anchors §6.3).
+"""Attention checks built automatically from the study's own media (rule "attention checks" in docs/platform.md).
 
 Each check is an Item of the study (check_kind, check_source) that copies a regular item and replaces one
 non-ground-truth candidate by a distractor that must lose to the ground truth:

@@ -1,4 +1,4 @@
-"""Raters and their work (DESIGN.md §4): Rater, Qualification, Assignment, Task."""
+"""Raters and their work (docs/design.md, "Domain model"): Rater, Qualification, Assignment, Task."""
 from django.db import models
 
 from backend.studies.models import Candidate, Item, Study
@@ -115,6 +115,11 @@ class Task(models.Model):
         ordering = ["assignment", "position"]
         constraints = [
             models.UniqueConstraint(fields=["assignment", "item"], name="rater_sees_item_once"),
+        ]
+        indexes = [
+            # Expiry looks only at pending tasks past expires_at: a partial index keeps that cheap however
+            # many finished tasks (and their dead row versions) the table holds.
+            models.Index(fields=["expires_at"], condition=models.Q(status="pending"), name="task_pending_expiry"),
         ]
 
     def __str__(self):

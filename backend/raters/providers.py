@@ -62,7 +62,8 @@ class InHouse:
     def identify(self, request, study, stored):
         token = request.GET.get("invite")
         if study.invite_token:
-            if token is not None and not secrets.compare_digest(token, study.invite_token):
+            # compare_digest takes ASCII text only; any other token is wrong anyway (found by the fuzzer).
+            if token is not None and not (token.isascii() and secrets.compare_digest(token, study.invite_token)):
                 raise ProviderError("This invitation link is not valid for this study. Please check the link you were sent.", 403)
             if token is None and not stored:
                 raise ProviderError("This study is by invitation: please open the link you were sent (it carries ?invite=…).", 403)

@@ -1,13 +1,19 @@
-"""The comma-list ranking of the MTurk protocol, validated on the server.
+"""A rater's ranking, validated on the server: the one grammar the widget (frontend/src/ranking.js) shares.
 
-A ranking is the display indices 0…N-1, most preferred first, separated by commas ("2, 1, 3, 4, 5, 0").
-Anything that is not a permutation of exactly those indices is refused with messages that say what is
-wrong, and the caller stores nothing.
+A ranking is the display indices 0…N-1, most preferred first. The AMT wording asks for commas
+("2,1,3,4,5,0"); commas, semicolons, spaces (and their full-width forms, which East-Asian keyboards type)
+all separate numbers, and a run of separators counts as one, so "5 4 3 2 1 0", "5;4;3;2;1;0" and
+"2, 1,,3 4;5 0" are all accepted. Only ASCII digits make a number. Anything that is not a permutation of
+exactly those indices is refused with sentences that say what is wrong, in a fixed order (bad tokens as they
+come, then numbers out of range, repeated numbers and missing numbers, each ascending), and the caller
+stores nothing. frontend/tests/fixtures/ranking_cases.json is the shared table of cases: both this parser
+and the widget's must give exactly its orders and messages.
 """
 import re
 
 # Generous for any N ≤ 10 with spaces ("9, 8, 7 …" is 28 characters), small enough to refuse pastes.
 MAX_INPUT_CHARS = 200
+SEPARATORS = re.compile(r"[,;\uff0c\uff1b\u3001 \t\r\n\u00a0\u3000]+")
 _NUMBER = re.compile(r"[0-9]+", re.ASCII)
 
 
@@ -16,7 +22,7 @@ class RankingError(ValueError):
 
     def __init__(self, problems: list[str]):
         self.problems = problems
-        super().__init__("; ".join(problems))
+        super().__init__(" ".join(problems))
 
 
 def example(n: int) -> str:
@@ -24,6 +30,11 @@ def example(n: int) -> str:
     if n < 3:
         return ",".join(str(i) for i in reversed(range(n)))
     return ",".join(str(i) for i in [2, 1, *range(3, n), 0])
+
+
+def tokens(text: str) -> list[str]:
+    """The entries of a typed list: split at any run of separators, empty ends dropped."""
+    return [t for t in SEPARATORS.split(text) if t]
 
 
 def _names(numbers: list[int]) -> str:
@@ -36,22 +47,18 @@ def parse_ranking(text: str | None, n: int) -> list[int]:
     if n < 1:
         raise ValueError("a ranking needs at least one candidate")
     span = f"0–{n - 1}"
-    text = (text or "").strip()
-    if not text:
-        raise RankingError([f"Please enter your ranking: the numbers {span}, separated by commas (e.g. {example(n)})."])
+    text = text or ""
     if len(text) > MAX_INPUT_CHARS:
-        raise RankingError([f"The answer is {len(text)} characters long; enter just the {n} numbers {span} separated by commas."])
+        raise RankingError([f"The answer is {len(text)} characters long; enter just the {n} numbers {span}."])
+    parts = tokens(text)
+    if not parts:
+        raise RankingError([f"Please enter your ranking: the numbers {span}, most preferred first (e.g. {example(n)})."])
 
     problems: list[str] = []
     numbers: list[int] = []
-    for position, raw in enumerate(text.split(","), start=1):
-        token = raw.strip()
-        if not token:
-            problems.append(f"Entry {position} is empty (two commas in a row, or a comma at the end?).")
-        elif _NUMBER.fullmatch(token):
+    for token in parts:
+        if _NUMBER.fullmatch(token):
             numbers.append(int(token))
-        elif all(_NUMBER.fullmatch(part) for part in token.split()):
-            problems.append(f"'{token}' is not a number: separate the numbers with commas, not spaces.")
         else:
             shown = token if len(token) <= 20 else token[:20] + "…"
             problems.append(f"'{shown}' is not a number.")
@@ -59,12 +66,9 @@ def parse_ranking(text: str | None, n: int) -> list[int]:
     seen: dict[int, int] = {}
     for k in numbers:
         seen[k] = seen.get(k, 0) + 1
-    for k in sorted(seen):
-        if not 0 <= k < n:
-            problems.append(f"{k} is not one of {span}.")
-    for k, count in sorted(seen.items()):
-        if 0 <= k < n and count > 1:
-            problems.append(f"{k} is listed {'twice' if count == 2 else f'{count} times'}.")
+    problems += [f"{k} is not one of {span}." for k in sorted(seen) if k >= n]
+    problems += [f"{k} is listed {'twice' if c == 2 else f'{c} times'}." for k, c in sorted(seen.items())
+                 if k < n and c > 1]
     missing = [k for k in range(n) if k not in seen]
     if missing:
         problems.append(f"{_names(missing)} {'is' if len(missing) == 1 else 'are'} missing.")

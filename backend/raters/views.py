@@ -1,15 +1,16 @@
 """The rater pages at /r/<slug>/: instructions and consent, the qualification quiz, tasks one by one,
 the completion page, and the researchers' "preview as a rater" (which stores nothing).
 
-The rules live in backend/raters/engine.py; these views only translate between HTTP and the engine.
+The rules live in backend/raters/ (pool, assignments, submission, qualification); these views only translate
+between HTTP and them.
 """
 from django.contrib import messages
-from django.http import HttpResponseNotAllowed
+from django.http import HttpResponseNotAllowed, JsonResponse
 from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_POST
 
-from backend.raters import engine, providers
+from backend.raters import assignments, pool, providers, qualification, submission
 from backend.raters.models import Assignment, Task
 from backend.raters.ranking import RankingError, example, parse_ranking
 from backend.studies.models import Item, Study
@@ -28,10 +29,10 @@ def _is_staff(request) -> bool:
 
 
 def _study(slug: str) -> Study | None:
-    """The study of a rater page; abandoned tasks are expired lazily on every such request."""
+    """The study of a rater page; abandoned tasks are expired lazily (at most once per interval)."""
     study = Study.objects.filter(slug=slug).first()
     if study is not None:
-        engine.expire_tasks(study)
+        pool.expire_due(study)
     return study
 
 
@@ -86,9 +87,9 @@ def rules(study: Study) -> list[tuple[str, str]]:
                     "the check, and you are told when that happens." + end))
     if study.requires_qualification:
         text = ""
-        if study.quiz_size and engine.gold_items(study).exists():
-            q = min(study.quiz_size, engine.gold_items(study).count())
-            need = engine.quiz_required_correct(q, study.quiz_pass_fraction)
+        if study.quiz_size and pool.gold_items(study).exists():
+            q = min(study.quiz_size, pool.gold_items(study).count())
+            need = qualification.quiz_required_correct(q, study.quiz_pass_fraction)
             ref = "the description a person wrote for the motion" if study.kind == Study.Kind.CAPTION_RANKING else "the recorded motion"
             text = (f"First, {q} qualification question{'s' if q != 1 else ''}: one candidate is the reference ({ref}). You pass "
                     f"by ranking the reference first in at least {need} of {q}. The quiz is untimed and you have one attempt; "
@@ -126,7 +127,7 @@ def start(request, slug):
     if study.status != Study.Status.LIVE:
         title, message = NOT_OPEN.get(study.status, ("This study is not open yet", "Please come back when it has been published."))
         return _problem(request, 403, title, message, study)
-    if not engine.has_open_items(study):
+    if not pool.has_open_items(study):
         return _problem(request, 200, "All places are taken",
                         "Every item in this study already has its ratings. Thank you; please return the study on your platform.", study)
     return render(request, "raters/start.html", context)
@@ -149,7 +150,7 @@ def consent(request, slug):
     choice = request.POST.get("consent")
     if choice not in {"agree", "decline"}:
         return _problem(request, 400, "Please choose", "Choose whether you agree to take part.", study)
-    return _where_next(engine.start_assignment(study, ident, consent=choice == "agree"))
+    return _where_next(assignments.start_assignment(study, ident, consent=choice == "agree"))
 
 
 def next_task(request, slug):
@@ -159,7 +160,7 @@ def next_task(request, slug):
     assignment = _assignment(request, study)
     if assignment is None:
         return redirect("raters:start", slug=slug)
-    task = engine.current_task(assignment)
+    task = assignments.current_task(assignment)
     if task is None:
         return redirect("raters:done", slug=slug)
     return redirect("raters:task", slug=slug, task_id=task.pk)
@@ -193,22 +194,50 @@ def task(request, slug, task_id):
                         "This task belongs to another rater, so it cannot be shown or answered here; nothing was stored. "
                         "Use the study link to continue with your own tasks.", study)
     if task.status != Task.Status.PENDING or mine.status != Assignment.Status.ACTIVE:
-        if task.status == Task.Status.ABANDONED and mine.status == Assignment.Status.ACTIVE:
-            messages.warning(request, "That task had expired and went to another rater; here is a new one.")
-        return _where_next(mine)  # e.g. the same answer posted twice: counted once
+        expired = task.status == Task.Status.ABANDONED and mine.status == Assignment.Status.ACTIVE
+        message = "That task had expired and went to another rater; here is a new one." if expired else ""
+        if message and not _wants_json(request):
+            messages.warning(request, message)
+        if request.method == "POST":  # e.g. the same answer posted twice: counted once
+            outcome = submission.Outcome("expired" if expired else "duplicate", message=message)
+            return _outcome_response(request, slug, outcome, _where_next(mine))
+        return _where_next(mine)
 
     if request.method == "POST":
-        outcome = engine.submit(task, request.POST.get("ranking"), request.POST.get("events"))
+        outcome = submission.submit(task, request.POST.get("ranking"), request.POST.get("events"))
         if outcome.kind in {"invalid", "playback"}:
             task.refresh_from_db()
-            return _task_page(request, study, task, progress=engine.progress(task), problems=outcome.problems,
+            page = _task_page(request, study, task, progress=assignments.progress(task), problems=outcome.problems,
                               value=request.POST.get("ranking", "")[:200], status=400)
-        if outcome.message:
+            return _outcome_response(request, slug, outcome, page)
+        if outcome.message and not _wants_json(request):
             messages.warning(request, outcome.message)
-        return redirect("raters:next", slug=slug)
+        return _outcome_response(request, slug, outcome, redirect("raters:next", slug=slug))
 
-    engine.serve(task)
-    return _task_page(request, study, task, progress=engine.progress(task))
+    assignments.serve(task)
+    return _task_page(request, study, task, progress=assignments.progress(task))
+
+
+# A script or API client cannot read a refusal from a 302: every answer to a POST says what happened in
+# X-Submission-Outcome, and a client asking for JSON (Accept: application/json) gets that as the status.
+OUTCOME_STATUS = {"accepted": 200, "quiz": 200, "failed_check": 200, "duplicate": 200, "too_fast": 422,
+                  "invalid": 400, "playback": 400, "expired": 410}
+
+
+def _wants_json(request) -> bool:
+    accept = request.headers.get("Accept", "")
+    return "application/json" in accept and "text/html" not in accept
+
+
+def _outcome_response(request, slug, outcome, browser_response):
+    if _wants_json(request):
+        response = JsonResponse({"outcome": outcome.kind, "stored": outcome.stored, "counted": outcome.kind == "accepted",
+                                 "message": outcome.message, "problems": outcome.problems,
+                                 "next": reverse("raters:next", args=[slug])}, status=OUTCOME_STATUS[outcome.kind])
+    else:
+        response = browser_response
+    response["X-Submission-Outcome"] = outcome.kind
+    return response
 
 
 def done(request, slug):
@@ -226,9 +255,9 @@ def done(request, slug):
     context = {"study": study, "assignment": assignment, "completion": providers.completion(study, assignment),
                "counts": counts, "Status": Assignment.Status}
     if assignment.status == Assignment.Status.NOT_QUALIFIED:
-        correct, total = engine.quiz_score(assignment)
+        correct, total = qualification.quiz_score(assignment)
         context["quiz"] = {"correct": correct, "total": total,
-                           "needed": engine.quiz_required_correct(total, study.quiz_pass_fraction)}
+                           "needed": qualification.quiz_required_correct(total, study.quiz_pass_fraction)}
     return render(request, "raters/done.html", context)
 
 
@@ -238,9 +267,9 @@ def preview_sequence(study: Study) -> list[tuple[Item, str, str]]:
     """What a rater would meet, as (item, purpose, note for the researcher)."""
     seq = []
     if study.requires_qualification and study.quiz_size:
-        seq += [(g, Task.Purpose.QUIZ, "qualification question (gold item)") for g in engine.gold_items(study)[: study.quiz_size]]
-    regular = [(i, Task.Purpose.RATING, "regular item") for i in engine.regular_items(study)[: study.items_per_assignment]]
-    check = engine.check_items(study).first()
+        seq += [(g, Task.Purpose.QUIZ, "qualification question (gold item)") for g in pool.gold_items(study)[: study.quiz_size]]
+    regular = [(i, Task.Purpose.RATING, "regular item") for i in pool.regular_items(study)[: study.items_per_assignment]]
+    check = pool.check_items(study).first()
     if check is not None:
         regular.insert(min(1, len(regular)), (check, Task.Purpose.ATTENTION, f"attention check: {check.get_check_kind_display()}"))
     return seq + regular
@@ -259,7 +288,7 @@ def preview_task(request, slug, n):
     if n >= len(seq):
         return redirect(reverse("raters:done", args=[slug]) + "?preview=1")
     item, purpose, note = seq[n]
-    fake = Task(item=item, purpose=purpose, position=n, shown_order=engine.base_order(item, study.seed))
+    fake = Task(item=item, purpose=purpose, position=n, shown_order=pool.base_order(item, study.seed))
     progress = {"label": "Preview: task", "current": n + 1, "total": len(seq)}
     preview = {"note": note, "next": reverse("raters:preview_task", args=[slug, n + 1])}
     if request.method == "POST":

@@ -32,7 +32,7 @@ def build_demo_study(owner, slug="demo-results", n_items=20, raters_per_item=3, 
     items_per_rater = max(1, min(items_per_rater, n_items))
     specs = DEMO_SYSTEMS[:n_systems]
     theta = np.array([t for _, _, t in specs] if theta is None else theta, dtype=float)
-    Study.objects.filter(slug=slug).delete()
+    _remove_previous(slug)
     study = Study.objects.create(slug=slug, title=title or "Caption ranking demo (simulated)", owner=owner,
                                  kind=Study.Kind.CAPTION_RANKING, status=Study.Status.CLOSED,
                                  candidates_per_item=len(specs), ratings_per_item=raters_per_item,
@@ -78,6 +78,15 @@ def build_demo_study(owner, slug="demo-results", n_items=20, raters_per_item=3, 
     if metrics:
         _metrics(study, items, systems, theta, rng)
     return study
+
+
+def _remove_previous(slug):
+    """A re-run replaces the earlier demo study: its tasks protect its items, so they go first."""
+    old = Study.objects.filter(slug=slug).first()
+    if old is not None:
+        with transaction.atomic():
+            Task.objects.filter(assignment__study=old).delete()
+            old.delete()
 
 
 def _excluded_work(study, items, cands, n, rng, start):

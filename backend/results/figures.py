@@ -379,6 +379,8 @@ def to_svg(fig, name="fig") -> str:
     svg = buf.getvalue()
     # Inline-ready: no XML prolog/doctype; ids prefixed so several figures can share one page.
     svg = svg[svg.index("<svg"):]
+    # matplotlib's RDF/Dublin Core block is not valid inside HTML (the Nu Html Checker rejects every element).
+    svg = re.sub(r"\s*<metadata>.*?</metadata>", "", svg, count=1, flags=re.DOTALL)
     svg = re.sub(r'id="([^"]+)"', rf'id="{name}-\1"', svg)
     svg = re.sub(r'url\(#([^)]+)\)', rf'url(#{name}-\1)', svg)
     svg = re.sub(r'xlink:href="#([^"]+)"', rf'xlink:href="#{name}-\1"', svg)

@@ -1,4 +1,9 @@
-"""Writing a parsed MTurk batch into a study (see backend/results/mturk.py for the expected columns)."""
+"""Writing a parsed MTurk batch into a study (see backend/results/mturk.py for the expected columns).
+
+The study's own rules apply to legacy work as to new work: a row whose WorkTimeInSeconds is below the study's
+`min_seconds` is stored as rejected-too-fast (counted and listed) unless `keep_mturk_status` keeps MTurk's
+verdict; a row whose item text or candidate caption differs from what is stored for that item is refused
+(the rater ranked other text than the study holds); systems named like ground truth become ground truth."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -19,12 +24,20 @@ class ImportRefused(Exception):
         self.errors = errors
 
 
+GROUND_TRUTH_NAMES = {"ground_truth", "groundtruth", "gt", "ground truth", "ground-truth", "human", "reference"}
+
+
+def system_kind(name: str) -> str:
+    return System.Kind.GROUND_TRUTH if name.strip().lower() in GROUND_TRUTH_NAMES else System.Kind.IMPORTED
+
+
 @dataclass
 class ImportReport:
     tasks_created: int = 0
     already_imported: int = 0
     accepted: int = 0
     rejected: int = 0
+    too_fast: list = field(default_factory=list)  # "row N (AssignmentId …): 12 s on MTurk, the study needs 20 s"
     partial: int = 0
     items_created: int = 0
     systems_created: int = 0
@@ -33,15 +46,23 @@ class ImportReport:
     skipped_rows: list = field(default_factory=list)
 
 
+def _differs(stored: str, given: str) -> bool:
+    return bool(given) and bool(stored) and " ".join(stored.split()) != " ".join(given.split())
+
+
+def _short(text: str, limit: int = 60) -> str:
+    return repr(text if len(text) <= limit else text[:limit] + "…")
+
+
 def import_batch(study: Study, parsed: ParseResult, source: str = "", create_missing: bool = True,
-                 skip_bad_rows: bool = False) -> ImportReport:
+                 skip_bad_rows: bool = False, keep_mturk_status: bool = False) -> ImportReport:
     """All or nothing unless skip_bad_rows: any row error refuses the whole file and writes nothing.
     Re-importing the same file is a no-op (rows already imported are recognised by AssignmentId)."""
     if parsed.file_errors:
         raise ImportRefused(parsed.file_errors)
     if parsed.errors and not skip_bad_rows:
         raise ImportRefused(parsed.errors)
-    report = ImportReport(skipped_rows=list(parsed.errors), partial=parsed.n_partial)
+    report = ImportReport(skipped_rows=list(parsed.errors))
     problems = []
     with transaction.atomic():
         items = {it.external_id: it for it in Item.objects.filter(study=study)}
@@ -57,6 +78,13 @@ def import_batch(study: Study, parsed: ParseResult, source: str = "", create_mis
                 item = Item.objects.create(study=study, external_id=row.item_id, text=row.item_text)
                 items[row.item_id] = item
                 report.items_created += 1
+            elif _differs(item.text, row.item_text):
+                problems.append(f"{where}: Input.text {_short(row.item_text)} differs from item {row.item_id!r}'s "
+                                f"stored text {_short(item.text)}; the rater saw other text than the study holds")
+                continue
+            elif row.item_text and not item.text:
+                item.text = row.item_text
+                item.save(update_fields=["text"])
             shown = []
             for k, name in enumerate(row.systems):
                 system = systems.get(name)
@@ -64,7 +92,7 @@ def import_batch(study: Study, parsed: ParseResult, source: str = "", create_mis
                     if not create_missing:
                         problems.append(f"{where}: system {name!r} does not exist")
                         break
-                    system = System.objects.create(name=name, kind=System.Kind.IMPORTED,
+                    system = System.objects.create(name=name, kind=system_kind(name),
                                                    description=f"Imported from an MTurk batch ({source})")
                     systems[name] = system
                     report.systems_created += 1
@@ -76,6 +104,11 @@ def import_batch(study: Study, parsed: ParseResult, source: str = "", create_mis
                     cand = Candidate.objects.create(item=item, system=system, text=row.candidates[k])
                     cands[(item.id, system.id)] = cand
                     report.candidates_created += 1
+                elif _differs(cand.text, row.candidates[k]):
+                    problems.append(f"{where}: Input.candidate_{k + 1} {_short(row.candidates[k])} differs from the "
+                                    f"stored caption of {name!r} for item {row.item_id!r} ({_short(cand.text)}); "
+                                    "the ranking would be of captions the rater never saw")
+                    break
                 shown.append(cand.id)
             else:
                 rater, made = Rater.objects.get_or_create(provider=Study.Provider.MTURK_LEGACY, external_id=row.worker_id)
@@ -95,14 +128,24 @@ def import_batch(study: Study, parsed: ParseResult, source: str = "", create_mis
                 if served is None and row.work_seconds is not None:
                     served = submitted - timedelta(seconds=row.work_seconds)
                 position = Task.objects.filter(assignment=assignment).count()
+                status, reason = row.status, ""
+                if status != Task.Status.ACCEPTED:
+                    reason = row.feedback or "rejected on MTurk"
+                elif (not keep_mturk_status and row.work_seconds is not None
+                      and row.work_seconds < study.min_seconds):
+                    status = Task.Status.REJECTED_TOO_FAST
+                    reason = (f"worked {row.work_seconds:g} s on MTurk ({row.mturk_status}); the study needs "
+                              f"{study.min_seconds} s")
+                    report.too_fast.append(f"{where}: {reason}")
                 Task.objects.create(
                     assignment=assignment, item=item, purpose=Task.Purpose.RATING, position=position,
                     shown_order=shown, shift=0, first_served_at=served, submitted_at=submitted,
-                    ranking=row.ranking, ranked_candidates=[shown[i] for i in row.ranking], status=row.status,
-                    status_reason=(row.feedback or "rejected on MTurk") if row.status != Task.Status.ACCEPTED else "",
+                    ranking=row.ranking, ranked_candidates=[shown[i] for i in row.ranking], status=status,
+                    status_reason=reason,
                     events={"mturk": {"hit_id": row.hit_id, "assignment_id": row.assignment_id,
                                       "status": row.mturk_status, "work_seconds": row.work_seconds,
-                                      "file": source, "row": row.line}})
+                                      "time_limit": row.time_limit, "positions": parsed.positions,
+                                      "file": source, "row": row.line, "columns": row.columns}})
                 ext = dict(assignment.external or {})
                 mt = dict(ext.get("mturk") or {})
                 mt["assignments"] = list(mt.get("assignments") or []) + [
@@ -116,8 +159,9 @@ def import_batch(study: Study, parsed: ParseResult, source: str = "", create_mis
                                      Assignment.Review.REJECTED if statuses == {"rejected"} else Assignment.Review.PENDING)
                 assignment.save()
                 report.tasks_created += 1
-                report.accepted += int(row.status == Task.Status.ACCEPTED)
+                report.accepted += int(status == Task.Status.ACCEPTED)
                 report.rejected += int(row.status != Task.Status.ACCEPTED)
+                report.partial += int(len(row.ranking) < len(shown))
         if problems and not skip_bad_rows:
             transaction.set_rollback(True)
             raise ImportRefused(problems)

@@ -8,15 +8,24 @@ required
                                       "rejected by researcher": excluded from results, counted)
   Input.item_id                       the item's external id in the study (created if missing)
   Input.system_1 … Input.system_N     the system whose candidate was shown at display position k (N >= 2)
-  Answer.ranking                      the rater's comma list of display positions, most to least preferred,
-                                      1-based ("3,1,2,6,5,4"); a shorter list is a partial ranking
+  Answer.ranking                      the rater's list of display positions, most to least preferred
+                                      ("3,1,2,6,5,4"; commas, semicolons or spaces, as the rater widget
+                                      accepts); a shorter list is a partial ranking. Positions are 1-based or
+                                      0-based (the paper's own example "2,1,3,4,5,0"): the base is detected
+                                      per file (a 0 anywhere: 0-based; position N anywhere: 1-based; a file
+                                      with both is refused) unless `positions=0|1` says it; never mixed
     or Answer.rank_1 … Answer.rank_N  the rank (1 = best) the rater gave the candidate at position k
 optional
-  WorkTimeInSeconds                   time on the assignment (time per task in the results)
+  WorkTimeInSeconds                   time on the assignment (time per task in the results; the study's
+                                      min_seconds rule applies to it, see backend/results/importing.py)
+  AssignmentDurationInSeconds         the HIT's time limit: a longer WorkTimeInSeconds is refused
   AcceptTime, SubmitTime              MTurk timestamps ("Tue Mar 08 02:11:36 PST 2022") or ISO 8601
   Input.text                          the item's description or caption (for new items)
   Input.candidate_1 … Input.candidate_N  the candidate text shown at position k (for new candidates)
   RequesterFeedback                   kept as the status reason of rejected work
+  every other non-empty column        (HITTypeId, Title, ApprovalTime, RejectionTime, Answer.comments,
+                                      Input.video_url, …) is kept with the task (events.mturk.columns) and
+                                      listed in the import summary, so nothing is dropped without notice
 
 Column names for the item and the ranking can be changed (see the management command's options).
 Errors are reported per row ("row 7 (AssignmentId 3XYZ…): Answer.ranking '1,1,2' lists 1 twice").
@@ -25,9 +34,12 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import re
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta, timezone
+
+from backend.raters.ranking import tokens
 
 STATUS_MAP = {"approved": "accepted", "submitted": "accepted", "rejected": "rejected_by_researcher"}
 TZ = {"UTC": 0, "GMT": 0, "PST": -8, "PDT": -7, "MST": -7, "MDT": -6, "CST": -6, "CDT": -5, "EST": -5, "EDT": -4}
@@ -50,6 +62,8 @@ class BatchRow:
     submit_time: datetime | None = None
     item_text: str = ""
     feedback: str = ""
+    time_limit: float | None = None  # AssignmentDurationInSeconds
+    columns: dict = field(default_factory=dict)  # the other non-empty columns, kept with the task
 
 
 @dataclass
@@ -58,6 +72,9 @@ class ParseResult:
     errors: list = field(default_factory=list)        # "row N (...): message"
     file_errors: list = field(default_factory=list)   # problems with the file as a whole
     n_partial: int = 0
+    positions: int | None = None  # 0 or 1: the base of Answer.ranking's position numbers
+    positions_reason: str = ""    # why (given, or detected from which row)
+    kept_columns: list = field(default_factory=list)  # columns kept with each task (not interpreted)
 
     @property
     def ok(self) -> bool:
@@ -90,14 +107,61 @@ def _numbered(header, prefix):
     return [f"{prefix}{k}" for k in nums], None
 
 
+# Columns this reader interprets; every other non-empty column is kept with the task as it was.
+_USED = {"HITId", "AssignmentId", "WorkerId", "AssignmentStatus", "WorkTimeInSeconds", "AcceptTime", "SubmitTime",
+         "Input.text", "RequesterFeedback", "AssignmentDurationInSeconds"}
+
+
+def _position_lists(records, ranking_column, n_of):
+    """(line, numbers, n shown) for every row whose ranking is a list of whole numbers."""
+    out = []
+    for line, rec in records:
+        parts = tokens(rec.get(ranking_column, ""))
+        if parts and all(p.isascii() and p.isdigit() for p in parts):
+            out.append((line, [int(p) for p in parts], n_of(rec)))
+    return out
+
+
+def detect_positions(lists) -> tuple[int | None, str]:
+    """The base (0 or 1) of a file's position numbers and why; raises ValueError for a mixed or unclear file.
+    A 0 can only be 0-based and position N (of N shown) only 1-based; a file never mixes the two."""
+    zero = next(((line, n) for line, nums, n in lists if 0 in nums), None)
+    top = next(((line, n) for line, nums, n in lists if n in nums), None)
+    if zero and top:
+        raise ValueError(f"Answer.ranking mixes 0-based positions (row {zero[0]} uses 0) and 1-based ones (row "
+                         f"{top[0]} uses {top[1]} of {top[1]} candidates); say which with --positions 0 or 1")
+    if zero:
+        return 0, f"0-based: row {zero[0]} uses position 0"
+    if top:
+        return 1, f"1-based: row {top[0]} uses position {top[1]}, the last of {top[1]}"
+    if lists:
+        raise ValueError("cannot tell whether Answer.ranking positions are 0- or 1-based (no row uses 0 or the last "
+                         "position); say which with --positions 0 or 1")
+    return None, ""
+
+
 def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_column: str = "Answer.ranking",
-                system_prefix: str = "Input.system_") -> ParseResult:
+                system_prefix: str = "Input.system_", positions: int | None = None) -> ParseResult:
+    """Read a batch file. `positions` (0 or 1) fixes the base of Answer.ranking; None detects it per file."""
     if isinstance(text, bytes):
-        text = text.decode("utf-8-sig")
+        try:
+            text = text.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            return ParseResult(file_errors=[(f"the file is not UTF-8 text (byte {exc.start} cannot be read): "
+                                            "save it as “CSV UTF-8” and try again")])
     elif text.startswith("\ufeff"):
         text = text[1:]
+    try:
+        return _parse_rows(text, item_column, ranking_column, system_prefix, positions)
+    except csv.Error as exc:  # e.g. a bare carriage return inside a field
+        return ParseResult(file_errors=[(f"the file is not readable as CSV ({exc}); export it again from the "
+                                        "requester site or save it as “CSV UTF-8”")])
+
+
+def _parse_rows(text: str, item_column: str, ranking_column: str, system_prefix: str,
+                positions: int | None) -> ParseResult:
     res = ParseResult()
-    reader = csv.DictReader(io.StringIO(text))
+    reader = csv.DictReader(io.StringIO(text, newline=""))
     header = reader.fieldnames or []
     if not header:
         res.file_errors.append("the file is empty or has no header row")
@@ -118,10 +182,31 @@ def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_c
     if res.file_errors:
         return res
     cand_cols = [f"Input.candidate_{k}" for k in range(1, len(sys_cols) + 1)]
+    used = _USED | {item_column, ranking_column, *sys_cols, *rank_cols, *cand_cols}
+    records = [(line, {k: (v or "").strip() for k, v in rec.items() if k is not None})
+               for line, rec in enumerate(reader, start=1)]
+
+    def n_shown(rec):
+        systems = [rec.get(c, "") for c in sys_cols]
+        while systems and not systems[-1]:
+            systems.pop()
+        return len(systems)
+
+    if positions is None:
+        try:
+            positions, res.positions_reason = detect_positions(_position_lists(records, ranking_column, n_shown))
+        except ValueError as exc:
+            res.file_errors.append(str(exc))
+            return res
+    elif positions not in (0, 1):
+        raise ValueError("positions must be 0 or 1")
+    else:
+        res.positions_reason = f"{positions}-based, as given"
+    res.positions = positions
+    kept = set()
     seen_assign: dict = {}
     seen_pair: dict = {}
-    for line, rec in enumerate(reader, start=1):
-        rec = {k: (v or "").strip() for k, v in rec.items() if k is not None}
+    for line, rec in records:
         aid = rec.get("AssignmentId", "")
         where = f"row {line}" + (f" (AssignmentId {aid})" if aid else "")
         problems = []
@@ -146,20 +231,22 @@ def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_c
         ranking = []
         raw = rec.get(ranking_column, "") if ranking_column in rec else ""
         if raw:
-            parts = [p for p in re.split(r"[,;\s]+", raw) if p]
-            bad = [p for p in parts if not p.isdigit()]
+            parts = tokens(raw)
+            bad = [p for p in parts if not (p.isascii() and p.isdigit())]
             if bad:
                 problems.append(f"{ranking_column} {raw!r}: {bad[0]!r} is not a position number")
             else:
                 nums = [int(p) for p in parts]
                 dup = sorted({x for x in nums if nums.count(x) > 1})
-                out = [x for x in nums if not 1 <= x <= n]
+                low, high = positions, n - 1 + positions
+                out = [x for x in nums if not low <= x <= high]
                 if dup:
                     problems.append(f"{ranking_column} {raw!r} lists {', '.join(map(str, dup))} twice")
                 elif out:
-                    problems.append(f"{ranking_column} {raw!r} refers to position {out[0]} but only {n} candidates were shown")
+                    problems.append(f"{ranking_column} {raw!r} refers to position {out[0]}, but positions run "
+                                    f"{low}–{high} for the {n} candidates shown ({res.positions_reason})")
                 else:
-                    ranking = [x - 1 for x in nums]
+                    ranking = [x - positions for x in nums]
         elif rank_cols:
             vals = [rec.get(c, "") for c in rank_cols[:n]]
             given = [(k, v) for k, v in enumerate(vals) if v]
@@ -179,14 +266,11 @@ def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_c
             problems.append(f"{ranking_column} is empty")
         if ranking and len(ranking) < 2:
             problems.append("the ranking lists fewer than two candidates")
-        work = None
-        if rec.get("WorkTimeInSeconds"):
-            try:
-                work = float(rec["WorkTimeInSeconds"])
-                if work < 0:
-                    raise ValueError
-            except ValueError:
-                problems.append(f"WorkTimeInSeconds {rec['WorkTimeInSeconds']!r} is not a number of seconds")
+        work = _seconds(rec, "WorkTimeInSeconds", problems)
+        limit = _seconds(rec, "AssignmentDurationInSeconds", problems)
+        if work is not None and limit is not None and work > limit:
+            problems.append(f"WorkTimeInSeconds {work:g} is longer than the HIT's time limit "
+                            f"(AssignmentDurationInSeconds {limit:g})")
         times = {}
         for col in ("AcceptTime", "SubmitTime"):
             try:
@@ -194,6 +278,12 @@ def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_c
             except ValueError:
                 problems.append(f"{col} {rec.get(col)!r} is not a time MTurk writes (e.g. 'Tue Mar 08 02:11:36 PST 2022')")
                 times[col] = None
+        if times["AcceptTime"] and times["SubmitTime"]:
+            span = (times["SubmitTime"] - times["AcceptTime"]).total_seconds()
+            if span < 0:
+                problems.append("SubmitTime is before AcceptTime")
+            elif work is not None and work > span + 1:
+                problems.append(f"WorkTimeInSeconds {work:g} is longer than SubmitTime − AcceptTime ({span:g} s)")
         if aid and aid in seen_assign:
             problems.append(f"AssignmentId appears again (first in row {seen_assign[aid]})")
         key = (rec.get("WorkerId"), rec.get(item_column))
@@ -206,12 +296,28 @@ def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_c
         seen_pair[key] = line
         if len(ranking) < n:
             res.n_partial += 1
+        extra = {k: v for k, v in rec.items() if k not in used and v}
+        kept.update(extra)
         res.rows.append(BatchRow(
             line=line, hit_id=rec["HITId"], assignment_id=aid, worker_id=rec["WorkerId"],
             status=STATUS_MAP[mstatus.lower()], mturk_status=mstatus, item_id=rec[item_column], systems=systems,
             candidates=[rec.get(c, "") for c in cand_cols[:n]], ranking=ranking, work_seconds=work,
             accept_time=times["AcceptTime"], submit_time=times["SubmitTime"], item_text=rec.get("Input.text", ""),
-            feedback=rec.get("RequesterFeedback", "")))
+            feedback=rec.get("RequesterFeedback", ""), time_limit=limit, columns=extra))
+    res.kept_columns = [c for c in header if c in kept]
     if not res.rows and not res.errors:
         res.file_errors.append("the file has a header but no rows")
     return res
+
+
+def _seconds(rec, col, problems) -> float | None:
+    if not rec.get(col):
+        return None
+    try:
+        value = float(rec[col].replace(",", ""))
+        if value < 0 or not math.isfinite(value):
+            raise ValueError
+    except ValueError:
+        problems.append(f"{col} {rec[col]!r} is not a number of seconds")
+        return None
+    return value

@@ -6,6 +6,12 @@ import time
 
 from celery import shared_task
 
+from backend.studies.models import Study
+
+from .computing import analysis_params, run_and_store
+from .loading import load_study
+from .models import AggregateResult
+
 log = logging.getLogger(__name__)
 
 
@@ -16,12 +22,6 @@ def aggregate_study(self, study_id: int, fingerprint: str, params: dict | None =
     settings do not matter). Idempotent: a row already done is left alone. If the data changed after
     queueing, the current data are aggregated under their own fingerprint and the stale queued row is
     removed (the page then reloads onto the newer result)."""
-    from backend.studies.models import Study
-
-    from .loading import load_study
-    from .models import AggregateResult
-    from .service import analysis_params, run_and_store
-
     study = Study.objects.get(pk=study_id)
     sd = load_study(study, params or analysis_params(study))
     if sd.fingerprint != fingerprint:

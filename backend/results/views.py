@@ -2,20 +2,18 @@
 from __future__ import annotations
 
 import logging
-from functools import wraps
 
 from django.contrib import messages
-from django.contrib.auth.decorators import login_required
-from django.core.exceptions import PermissionDenied
 from django.http import Http404, HttpResponse, JsonResponse
-from django.shortcuts import get_object_or_404, redirect, render
-from django.urls import NoReverseMatch, reverse
+from django.shortcuts import redirect, render
+from django.urls import reverse
 from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_POST
 
-from backend.studies.models import Study
+from backend.studies.access import EDIT, VIEW, study_view
 
-from . import exports, figures, service
+from . import computing, exports, figures, service
+from .loading import EXCLUDED_STATUSES
 from .metric_upload import parse_and_store
 from .models import AggregateResult, MetricScore
 
@@ -58,42 +56,12 @@ EXPORTS = {
 log = logging.getLogger(__name__)
 PAYLOAD_EXPORTS = {"summary.csv", "summary.json", "paper_histogram.csv", "paper_histogram.tex",
                    "paper_pairwise.csv", "paper_pairwise.tex"}
-REVIEW_URLS = [("review:assignment", "pk"), ("review:assignment", "assignment_id"), ("review:assignment_detail", "pk"),
-               ("review:detail", "pk"), ("review:list", None), ("review:index", None)]
 
-
-def researcher_required(view):
-    @wraps(view)
-    @login_required
-    def wrapped(request, *args, **kwargs):
-        if not request.user.is_staff:
-            raise PermissionDenied("Results are for researchers (staff accounts).")
-        return view(request, *args, **kwargs)
-
-    return wrapped
-
-
-def reverse_or_none(name, **kwargs):
-    try:
-        return reverse(name, kwargs=kwargs)
-    except NoReverseMatch:
-        return None
 
 
 def review_url(study, assignment_id):
-    """Link to the researcher's review of an assignment, when the review pages exist."""
-    for name, key in REVIEW_URLS:
-        kwargs = {"slug": study.slug}
-        if key:
-            kwargs[key] = assignment_id
-        url = reverse_or_none(name, **kwargs)
-        if url:
-            return url if key else f"{url}#assignment-{assignment_id}"
-    return None
-
-
-def _study(slug):
-    return get_object_or_404(Study, slug=slug)
+    """Link to the researcher's review of an assignment."""
+    return reverse("review:assignment", kwargs={"slug": study.slug, "pk": assignment_id})
 
 
 def _rater_rows(study, payload):
@@ -133,11 +101,12 @@ def _figure_n(payload, name):
 def build_context(study, result: AggregateResult, sd) -> dict:
     ctx = {"study": study, "result": result, "n_accepted": sd.n_accepted, "n_excluded": sd.n_excluded,
            "status_counts": sd.status_counts, "n_pending": sd.status_counts.get("pending", 0),
-           "study_url": reverse_or_none("studies:detail", slug=study.slug),
-           "review_index_url": reverse_or_none("review:list", slug=study.slug) or reverse_or_none("review:index", slug=study.slug),
+           "study_url": reverse("studies:detail", kwargs={"slug": study.slug}),
+           "review_index_url": reverse("review:list", kwargs={"slug": study.slug}),
            "inline_limit": service.inline_limit()}
-    excluded = [{"label": label, "count": sd.status_counts.get(s, 0)} for s, label in service.EXCLUDED_STATUSES]
+    excluded = [{"label": label, "count": sd.status_counts.get(s, 0)} for s, label in EXCLUDED_STATUSES]
     ctx["excluded"] = excluded
+    ctx["excluded_shown"] = [e for e in excluded if e["count"]]
     n_att = sum(v["passed"] + v["failed"] for v in sd.attention.values())
     ctx["attention_total"] = n_att
     ctx["attention_failed"] = sum(v["failed"] for v in sd.attention.values())
@@ -184,27 +153,24 @@ def build_context(study, result: AggregateResult, sd) -> dict:
     return ctx
 
 
-@researcher_required
-def results_page(request, slug):
-    study = _study(slug)
+@study_view(VIEW)
+def results_page(request, study):
     result, sd = service.get_results(study)
     return render(request, "results/page.html", build_context(study, result, sd))
 
 
-@researcher_required
+@study_view(VIEW)
 @require_POST
-def compute(request, slug):
+def compute(request, study):
     """Aggregate here and now (e.g. no `web` worker is running)."""
-    study = _study(slug)
     result, _ = service.get_results(study, inline=True)
     if result.status == AggregateResult.Status.FAILED:
         messages.error(request, f"Aggregation failed: {result.error}")
-    return redirect("results:detail", slug=slug)
+    return redirect("results:detail", slug=study.slug)
 
 
-@researcher_required
-def progress(request, slug):
-    study = _study(slug)
+@study_view(VIEW, json=True)
+def progress(request, study):
     qs = AggregateResult.objects.filter(study=study)
     rid = request.GET.get("result")
     row = qs.filter(pk=rid).first() if rid and rid.isdigit() else qs.first()
@@ -235,9 +201,8 @@ def _done_payload(study):
     return result, sd
 
 
-@researcher_required
-def figure(request, slug, name, fmt):
-    study = _study(slug)
+@study_view(VIEW)
+def figure(request, study, name, fmt):
     if fmt not in ("svg", "png") or name not in figures.FIGURES:
         raise Http404("unknown figure")
     result, _ = _done_payload(study)
@@ -252,9 +217,8 @@ def figure(request, slug, name, fmt):
     return resp
 
 
-@researcher_required
-def export(request, slug, name):
-    study = _study(slug)
+@study_view(VIEW)
+def export(request, study, name):
     if name not in EXPORTS:
         raise Http404("unknown export")
     ctype, _ = EXPORTS[name]
@@ -263,7 +227,7 @@ def export(request, slug, name):
     elif name == "rankings.json":
         body = exports.rankings_json(study)
     elif name == "snapshot.json":
-        body = exports.snapshot_json(study, service.analysis_params(study))
+        body = exports.snapshot_json(study, computing.analysis_params(study))
     else:
         result, _ = _done_payload(study)
         p = result.payload
@@ -281,17 +245,16 @@ def export(request, slug, name):
     return resp
 
 
-@researcher_required
+@study_view(EDIT)
 @require_POST
-def upload_metrics(request, slug):
-    study = _study(slug)
+def upload_metrics(request, study):
     f = request.FILES.get("scores")
     if f is None:
         messages.error(request, "Choose a CSV file with columns item, system, metric, value.")
-        return redirect("results:detail", slug=slug)
-    if f.size > service.setting("MAX_UPLOAD_BYTES", 50 * 1024 * 1024):
+        return redirect("results:detail", slug=study.slug)
+    if f.size > computing.setting("MAX_UPLOAD_BYTES", 50 * 1024 * 1024):
         messages.error(request, "That file is larger than the upload limit.")
-        return redirect("results:detail", slug=slug)
+        return redirect("results:detail", slug=study.slug)
     res = parse_and_store(study, f.read(), direction=request.POST.get("direction", "auto"))
     if res.errors:
         shown = res.errors[:10]
@@ -299,14 +262,13 @@ def upload_metrics(request, slug):
         messages.error(request, "Nothing was stored. " + " | ".join(shown) + more)
     else:
         messages.success(request, f"Stored {res.stored} scores for {', '.join(res.metrics)}.")
-    return redirect(reverse("results:detail", kwargs={"slug": slug}) + "#metrics")
+    return redirect(reverse("results:detail", kwargs={"slug": study.slug}) + "#metrics")
 
 
-@researcher_required
+@study_view(EDIT)
 @require_POST
-def delete_metric(request, slug):
-    study = _study(slug)
+def delete_metric(request, study):
     metric = request.POST.get("metric", "")
     n, _ = MetricScore.objects.filter(study=study, metric=metric).delete()
     messages.success(request, f"Deleted {n} scores of {metric}." if n else f"No scores named {metric!r}.")
-    return redirect(reverse("results:detail", kwargs={"slug": slug}) + "#metrics")
+    return redirect(reverse("results:detail", kwargs={"slug": study.slug}) + "#metrics")

@@ -6,15 +6,27 @@ from django.urls import reverse
 from django.utils.html import format_html
 
 from backend.studies import publishing
-from backend.studies.models import Candidate, Item, MotionClip, Study, System
+from backend.studies.access import OWN, StudyScopedAdmin, can
+from backend.studies.access import VIEW as VIEW_LEVEL
+from backend.studies.models import Candidate, Item, MotionClip, Study, StudyShare, System
 
 
 @admin.register(System)
-class SystemAdmin(admin.ModelAdmin):
+class SystemAdmin(StudyScopedAdmin, admin.ModelAdmin):
+    # Systems are shared by name across studies: a researcher sees those of the studies they may view
+    # and the built-in ones; changing one needs edit rights on every study that uses it.
+    study_paths = ("candidates__item__study",)
+
     list_display = ["name", "kind", "generator", "checkpoint", "n_candidates", "created_at"]
     list_filter = ["kind", "generator"]
     search_fields = ["name", "checkpoint", "description"]
     readonly_fields = ["created_at"]
+
+    def _scope(self, request, qs, level):
+        scoped = super()._scope(request, qs, level)
+        if level == VIEW_LEVEL and not request.user.is_superuser:
+            return scoped | qs.filter(kind__in=[System.Kind.BUILTIN, System.Kind.GROUND_TRUTH, System.Kind.ATTENTION])
+        return scoped
 
     def get_queryset(self, request):
         return super().get_queryset(request).annotate(_n=Count("candidates"))
@@ -25,7 +37,9 @@ class SystemAdmin(admin.ModelAdmin):
 
 
 @admin.register(MotionClip)
-class MotionClipAdmin(admin.ModelAdmin):
+class MotionClipAdmin(StudyScopedAdmin, admin.ModelAdmin):
+    study_paths = ("items__study", "candidates__item__study")
+
     list_display = ["uid", "source", "skeleton", "n_frames", "n_joints", "fps", "duration", "created_at"]
     list_filter = ["skeleton", "n_joints"]
     search_fields = ["uid", "source", "sha256"]
@@ -50,7 +64,7 @@ class CandidateInline(admin.TabularInline):
 
 
 @admin.register(Item)
-class ItemAdmin(admin.ModelAdmin):
+class ItemAdmin(StudyScopedAdmin, admin.ModelAdmin):
     list_display = ["external_id", "study", "summary", "n_candidates", "is_gold", "check_kind"]
     list_filter = ["study", "is_gold", "check_kind"]
     list_editable = ["is_gold"]
@@ -86,7 +100,9 @@ class ItemAdmin(admin.ModelAdmin):
 
 
 @admin.register(Candidate)
-class CandidateAdmin(admin.ModelAdmin):
+class CandidateAdmin(StudyScopedAdmin, admin.ModelAdmin):
+    study_paths = ("item__study",)
+
     list_display = ["item", "system", "short_text", "motion"]
     list_filter = ["system", "item__study"]
     search_fields = ["text", "item__external_id", "system__name"]
@@ -98,8 +114,35 @@ class CandidateAdmin(admin.ModelAdmin):
         return obj.text[:80]
 
 
+class StudyShareInline(admin.TabularInline):
+    """Who else may open the study; only its owner (or a superuser) changes this."""
+    model = StudyShare
+    extra = 0
+    fields = ["user", "role", "created_at"]
+    readonly_fields = ["created_at"]
+    raw_id_fields = ["user"]
+
+    def _owner(self, request, obj):
+        return obj is None or can(request.user, obj, OWN)
+
+    def has_add_permission(self, request, obj=None):
+        return self._owner(request, obj)
+
+    def has_change_permission(self, request, obj=None):
+        return self._owner(request, obj)
+
+    def has_delete_permission(self, request, obj=None):
+        return self._owner(request, obj)
+
+    def has_view_permission(self, request, obj=None):
+        return True  # the parent Study is already scoped to studies the user may view
+
+
 @admin.register(Study)
-class StudyAdmin(admin.ModelAdmin):
+class StudyAdmin(StudyScopedAdmin, admin.ModelAdmin):
+    study_paths = ("pk",)
+    delete_level = OWN
+    inlines = [StudyShareInline]
     formfield_overrides = {models.URLField: {"assume_scheme": "https"}}
     list_display = ["title", "slug", "kind", "status", "n_items", "provider", "owner", "created_at", "page"]
     list_filter = ["status", "kind", "provider", "requires_qualification"]
@@ -107,7 +150,7 @@ class StudyAdmin(admin.ModelAdmin):
     readonly_fields = ["status", "n_items", "n_gold", "n_checks", "created_at", "published_at", "closed_at", "page"]
     prepopulated_fields = {"slug": ["title"]}
     date_hierarchy = "created_at"
-    actions = ["publish_studies", "close_studies"]
+    actions = ["close_studies"]  # backend/raters/admin.py adds Publish, which needs the launch checks
     fieldsets = [
         (None, {"fields": ["title", "slug", "kind", "owner", "status", "page", "instructions", "consent_text"]}),
         ("Design", {"fields": ["candidates_per_item", "ratings_per_item", "items_per_assignment", "min_seconds",
@@ -126,6 +169,16 @@ class StudyAdmin(admin.ModelAdmin):
 
     def get_changeform_initial_data(self, request):
         return {"owner": request.user.pk}
+
+    def get_readonly_fields(self, request, obj=None):
+        # Ownership moves only by a superuser; a researcher's new study is theirs.
+        fields = list(super().get_readonly_fields(request, obj))
+        return fields if request.user.is_superuser else fields + ["owner"]
+
+    def save_model(self, request, obj, form, change):
+        if not change and not request.user.is_superuser:
+            obj.owner = request.user
+        super().save_model(request, obj, form, change)
 
     @admin.display(description="items", ordering="_items")
     def n_items(self, obj):
@@ -153,10 +206,6 @@ class StudyAdmin(admin.ModelAdmin):
                 self.message_user(request, f"{study}: {refused}: {'; '.join(problems)}", messages.ERROR)
             else:
                 self.message_user(request, f"{study}: {done}.", messages.SUCCESS)
-
-    @admin.action(description="Publish (checks items and candidates, builds attention checks)")
-    def publish_studies(self, request, queryset):
-        self._change_status(request, queryset, publishing.publish, "not published", "live")
 
     @admin.action(description="Close (no new tasks)")
     def close_studies(self, request, queryset):

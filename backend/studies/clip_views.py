@@ -1,9 +1,8 @@
-"""Clip URLs: the `.mclip` bytes the player downloads, the pre-rendered video, a player page, and
+"""Clip URLs: the `.mclip` bytes the player downloads, the pre-rendered video and poster, a player page, and
 preview progress. URLs carry only the clip's public uid, never the system or the file name."""
 import hashlib
 
 import numpy as np
-from django.contrib.admin.views.decorators import staff_member_required
 from django.core.files.base import ContentFile
 from django.core.files.storage import default_storage
 from django.http import FileResponse, Http404, HttpResponse, HttpResponseNotModified, JsonResponse
@@ -12,7 +11,8 @@ from django.template import engines
 from django.urls import reverse
 from django.views.decorators.http import require_http_methods, require_POST
 
-from backend.studies import previews
+from backend.studies import access, player_markup, previews
+from backend.studies.access import researcher_required
 from backend.studies.models import MotionClip
 from backend.workers import QueueUnavailable
 from worker.motion import clip_format
@@ -41,19 +41,6 @@ def clip_bytes(clip) -> bytes:
     if not default_storage.exists(name):  # two requests may race here; both wrote the same bytes
         default_storage.save(name, ContentFile(data))
     return data
-
-
-def player_attrs(clip, label: str | None = None) -> dict:
-    """The data attributes of a `.motion-player` element for `clip` (see the README's markup contract)."""
-    attrs = {
-        "data-clip-url": reverse("clips:clip", args=[clip.uid]),
-        "data-skeleton": clip.skeleton,
-        "data-fps": f"{clip.fps:g}",
-        "data-fallback-video": reverse("clips:video", args=[clip.uid]),
-    }
-    if label is not None:
-        attrs["data-label"] = str(label)
-    return attrs
 
 
 def _etag(data: bytes) -> str:
@@ -95,6 +82,18 @@ def _byte_range(header: str, size: int):
 
 
 @require_http_methods(["GET", "HEAD"])
+def clip_poster(request, uid):
+    """The preview's poster image (the middle frame)."""
+    clip = get_object_or_404(MotionClip, uid=uid)
+    name = previews.preview_name(clip, "png")
+    if not default_storage.exists(name):
+        raise Http404("No poster image has been rendered for this clip.")
+    response = FileResponse(default_storage.open(name, "rb"), content_type="image/png")
+    response["Cache-Control"] = "public, max-age=3600"  # a re-render may replace it
+    return response
+
+
+@require_http_methods(["GET", "HEAD"])
 def clip_video(request, uid):
     """The pre-rendered MP4, with byte ranges so browsers can seek and loop it."""
     clip = get_object_or_404(MotionClip, uid=uid)
@@ -123,11 +122,12 @@ def clip_video(request, uid):
 
 _PAGE = engines["django"].from_string("""{% extends "base.html" %}{% load static %}
 {% block title %}Clip {{ clip.uid }} · MotionEval{% endblock %}
-{% block head %}<link rel="stylesheet" href="{% static 'frontend/rater.css' %}">{% endblock %}
+{% block head %}<link rel="stylesheet" href="{% static 'raters/rater.css' %}">{% endblock %}
 {% block content %}
 <h1>Clip preview</h1>
-<p>{{ clip.n_frames }} frames at {{ clip.fps|floatformat:"-1" }} fps ({{ clip.get_skeleton_display }}).</p>
-<div class="motion-player"{% for k, v in attrs.items %} {{ k }}="{{ v }}"{% endfor %}></div>
+<p>{{ clip.n_frames }} frames at {{ clip.fps|floatformat:"-1" }} fps ({{ clip.get_skeleton_display }}).
+Pre-rendered video: {{ clip.get_preview_state_display|lower }}{% if clip.preview_error %} ({{ clip.preview_error }}){% endif %}.</p>
+{{ player }}
 {% endblock %}
 {% block scripts %}<script type="module" src="{% static 'frontend/rater.js' %}"></script>{% endblock %}
 """)
@@ -137,7 +137,8 @@ _PAGE = engines["django"].from_string("""{% extends "base.html" %}{% load static
 def clip_page(request, uid):
     """A page with one player, for researchers checking a clip and for the browser tests."""
     clip = get_object_or_404(MotionClip, uid=uid)
-    return HttpResponse(_PAGE.render({"clip": clip, "attrs": player_attrs(clip)}, request))
+    player = player_markup.motion_player(clip)  # refreshes the preview state first
+    return HttpResponse(_PAGE.render({"clip": clip, "player": player}, request))
 
 
 def preview_status(request, uid):
@@ -146,9 +147,11 @@ def preview_status(request, uid):
 
 
 @require_POST
-@staff_member_required
+@researcher_required(json=True)
 def preview_request(request, uid):
     clip = get_object_or_404(MotionClip, uid=uid)
+    if not access.clip_allowed(request.user, clip, access.EDIT):
+        raise Http404("No such clip.")
     try:
         result = previews.request_preview(clip)
     except QueueUnavailable as exc:

@@ -1,4 +1,4 @@
-"""The study domain (DESIGN.md §4): what is judged and where candidates come from."""
+"""The study domain (docs/design.md, "Domain model"): what is judged and where candidates come from."""
 import uuid
 
 from django.conf import settings
@@ -54,6 +54,18 @@ class MotionClip(models.Model):
     source = models.CharField(max_length=300, blank=True, help_text="Where the clip came from, for researchers only.")
     sha256 = models.CharField(max_length=64, db_index=True)
     created_at = models.DateTimeField(auto_now_add=True)
+
+    class Preview(models.TextChoices):
+        NONE = "none", "Not requested"
+        QUEUED = "queued", "Being made"
+        READY = "ready", "Ready"
+        FAILED = "failed", "Failed"
+
+    # The pre-rendered MP4/PNG (backend/studies/previews.py keeps these in step with media storage).
+    preview_state = models.CharField(max_length=10, choices=Preview.choices, default=Preview.NONE)
+    preview_task_id = models.CharField(max_length=64, blank=True)
+    preview_requested_at = models.DateTimeField(null=True, blank=True)
+    preview_error = models.TextField(blank=True)
 
     def __str__(self):
         return f"{self.source or self.uid} ({self.n_frames} frames)"
@@ -170,3 +182,24 @@ class Candidate(models.Model):
 
     def __str__(self):
         return f"{self.item} ← {self.system}"
+
+
+class StudyShare(models.Model):
+    """A study's owner lets a named researcher see it (viewer) or also change it (editor).
+    backend/studies/access.py is the one place that reads these rows."""
+
+    class Role(models.TextChoices):
+        VIEWER = "viewer", "Viewer (pages, results, exports)"
+        EDITOR = "editor", "Editor (also edit, import, publish, review)"
+
+    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="shares")
+    user = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.CASCADE, related_name="study_shares")
+    role = models.CharField(max_length=10, choices=Role.choices, default=Role.VIEWER)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["user__username"]
+        constraints = [models.UniqueConstraint(fields=["study", "user"], name="one_share_per_user")]
+
+    def __str__(self):
+        return f"{self.study.slug} → {self.user} ({self.role})"

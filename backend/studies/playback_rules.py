@@ -1,6 +1,6 @@
 """The media-aware submission rule: with `Study.require_full_playback`, every clip must have been played
 through to its last frame at least once. The browser's ranking widget reports what was played in the
-`events` field (see the README's playback section); this is the one place the rule is checked."""
+`events` field (docs/platform.md, "Playback events"); this is the one place the rule is checked."""
 import json
 
 MAX_EVENTS_BYTES = 256 * 1024

@@ -1,15 +1,15 @@
 """Study life cycle: draft → generating → ready → live → closed.
 
-Publishing checks the study's structure here, then asks the rater engine to prepare the launch (it builds
-the attention checks and says what else is missing); any problem refuses the publish and changes nothing.
+The study's own side of publishing: its structure checks, and closing. Going live also needs the raters'
+launch checks, so publishing itself lives with them (backend.raters.launch.publish).
 """
 from django.db import transaction
 from django.db.models import Count, Q
 from django.utils import timezone
 
 from backend.studies.models import Item, Study, System
+from backend.studies.ordering import natural_key
 
-ENGINE_MISSING = "rater engine not installed: backend.raters.engine.prepare_launch is needed to publish"
 MAX_LISTED = 10  # per kind of problem; the rest are counted
 
 
@@ -29,8 +29,8 @@ def structure_problems(study: Study) -> list[str]:
         n_text=Count("candidates", filter=~Q(candidates__text="")),
         n_motion=Count("candidates", filter=Q(candidates__motion__isnull=False)),
         n_gt=Count("candidates", filter=Q(candidates__system__kind=System.Kind.GROUND_TRUTH)),
-    ).order_by("external_id")
-    items = list(items)
+    )
+    items = sorted(items, key=lambda i: natural_key(i.external_id))
     if not items:
         return ["the study has no items yet: import motions or descriptions first"]
     n = study.candidates_per_item
@@ -66,44 +66,6 @@ def structure_problems(study: Study) -> list[str]:
         if missing:
             problems.append("Prolific studies need a completion code per outcome; missing: " + ", ".join(missing))
     return problems
-
-
-def _prepare_launch():
-    """The rater engine's hook, or None while that app does not provide it."""
-    try:
-        from backend.raters.engine import prepare_launch
-    except ImportError as exc:
-        if exc.name == "backend.raters.engine":
-            return None
-        raise
-    return prepare_launch
-
-
-class _Refused(Exception):
-    def __init__(self, problems):
-        self.problems = problems
-
-
-def publish(study: Study) -> list[str]:
-    """Make the study live. Returns the problems that refused it (empty: it is live now)."""
-    try:
-        with transaction.atomic():
-            study = Study.objects.select_for_update().get(pk=study.pk)
-            problems = structure_problems(study)
-            if problems:
-                raise _Refused(problems)
-            prepare_launch = _prepare_launch()
-            if prepare_launch is None:
-                raise _Refused([ENGINE_MISSING])
-            problems = list(prepare_launch(study))
-            if problems:
-                raise _Refused(problems)  # rolls back whatever prepare_launch built
-            study.status = Study.Status.LIVE
-            study.published_at = timezone.now()
-            study.save(update_fields=["status", "published_at"])
-    except _Refused as refused:
-        return refused.problems
-    return []
 
 
 def close(study: Study) -> list[str]:

@@ -8,11 +8,10 @@ urlpatterns = [
     path("new/", views.study_create, name="create"),
     path("<slug:slug>/", views.study_detail, name="detail"),
     path("<slug:slug>/edit/", views.study_edit, name="edit"),
-    path("<slug:slug>/publish/", views.study_publish, name="publish"),
     path("<slug:slug>/close/", views.study_close, name="close"),
+    path("<slug:slug>/sharing/", views.study_sharing, name="sharing"),
     path("<slug:slug>/gold/", views.study_gold, name="gold"),
     path("<slug:slug>/import/", views.study_import, name="import"),
+    path("<slug:slug>/import/problems/<str:token>.csv", views.study_import_problems, name="import_problems"),
     path("<slug:slug>/import/confirm/", views.study_import_confirm, name="import_confirm"),
-    path("<slug:slug>/progress/", views.study_progress_page, name="progress"),
-    path("<slug:slug>/progress.json", views.study_progress_json, name="progress_json"),
 ]

@@ -1,52 +1,30 @@
-"""Researcher pages: study list, create/edit, detail with publish/close, imports with a preview, progress."""
-from functools import wraps
-
+"""Researcher pages: study list, create/edit, detail with close, gold items, imports with a preview.
+(Publishing and live progress need the raters: backend/raters/study_views.py.)"""
 from django.conf import settings
 from django.contrib import messages
-from django.contrib.auth.views import redirect_to_login
-from django.core.exceptions import PermissionDenied
 from django.core.paginator import Paginator
 from django.db.models import Count, Prefetch, Q
-from django.http import JsonResponse
-from django.shortcuts import get_object_or_404, redirect, render
+from django.http import HttpResponse
+from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_POST
 
-from backend.studies import generation, imports, publishing
+from backend.studies import access, previews, publishing
+from backend.studies.access import EDIT, OWN, VIEW, researcher_required, study_view
 from backend.studies.forms import ImportForm, StudyForm
-from backend.studies.models import Candidate, Item, Study, System
-from backend.studies.progress import study_progress
+from backend.studies.imports import applying, problems, staging
+from backend.studies.imports.plan import TABLE_COLUMNS
+from backend.studies.imports.validation import build_plan
+from backend.studies.models import Candidate, Item, Study, StudyShare, System
+from backend.studies.sharing import ShareRefused, share, unshare
 
 ITEMS_PER_PAGE = 50
-
-
-def researcher_required(view=None, *, json=False):
-    """Logged-in staff only: anonymous visitors go to the login page (JSON: 401), others get 403."""
-    def decorator(fn):
-        @wraps(fn)
-        def wrapper(request, *args, **kwargs):
-            user = request.user
-            if not user.is_authenticated:
-                if json:
-                    return JsonResponse({"error": "login required"}, status=401)
-                return redirect_to_login(request.get_full_path())
-            if not (user.is_active and user.is_staff):
-                if json:
-                    return JsonResponse({"error": "researchers only"}, status=403)
-                raise PermissionDenied("Researcher pages are for staff accounts.")
-            return fn(request, *args, **kwargs)
-        return wrapper
-    return decorator(view) if view else decorator
-
-
-def home(request):
-    """Researchers land on their studies; everyone else on the login page."""
-    return redirect("studies:list")
+PREVIEW_ROWS = 200  # rows of each table in an import preview; the counts cover the rest
 
 
 @researcher_required
 def study_list(request):
-    studies = Study.objects.select_related("owner").annotate(
+    studies = access.studies_for(request.user).select_related("owner").annotate(
         n_items=Count("items", filter=Q(items__check_kind=""), distinct=True),
         n_assignments=Count("assignments", distinct=True),
     )
@@ -65,9 +43,8 @@ def study_create(request):
     return render(request, "studies/form.html", {"form": form, "creating": True})
 
 
-@researcher_required
-def study_edit(request, slug):
-    study = get_object_or_404(Study, slug=slug)
+@study_view(EDIT)
+def study_edit(request, study):
     form = StudyForm(request.POST or None, instance=study)
     if request.method == "POST" and form.is_valid():
         study = form.save()
@@ -90,9 +67,14 @@ def rater_links(request, study: Study) -> list[dict]:
     return [{"label": "Invite link (send it to your raters)", "url": url}]
 
 
-@researcher_required
-def study_detail(request, slug):
-    study = get_object_or_404(Study.objects.select_related("owner"), slug=slug)
+def generation_panel(study: Study) -> dict:
+    from backend.generation.views import panel_context  # the generation app builds on this module's views
+
+    return panel_context(study)
+
+
+@study_view(VIEW)
+def study_detail(request, study):
     items = (Item.objects.filter(study=study, check_kind="").select_related("motion")
              .prefetch_related(Prefetch("candidates", Candidate.objects.select_related("system", "motion")))
              .order_by("id"))
@@ -104,42 +86,66 @@ def study_detail(request, slug):
         "gold": items.filter(is_gold=True).count(),
         "checks": Item.objects.filter(study=study).exclude(check_kind="").count(),
     }
-    can_publish = study.status in (Study.Status.DRAFT, Study.Status.READY)
+    can_edit = access.can(request.user, study, EDIT)
+    can_publish = can_edit and study.status in (Study.Status.DRAFT, Study.Status.READY)
+    is_owner = access.can(request.user, study, OWN)
     return render(request, "studies/detail.html", {
         "study": study, "page": page, "systems": systems, "counts": counts,
         "builtin_systems": System.objects.filter(kind=System.Kind.BUILTIN),
-        "generation_message": generation.UNAVAILABLE_MESSAGE,
         "links": rater_links(request, study),
         "problems": publishing.structure_problems(study) if can_publish else [],
         "can_publish": can_publish,
         "can_import": can_publish,
+        "can_edit": can_edit,
+        "is_owner": is_owner,
+        "my_role": dict(StudyShare.Role.choices).get(study.shares.filter(user=request.user)
+                                                     .values_list("role", flat=True).first()),
+        "shares": study.shares.select_related("user") if is_owner else [],
+        "roles": StudyShare.Role.choices,
         "preview_url": f"/r/{study.slug}/?preview=1",
         "review_url": f"/studies/{study.slug}/work/",
         "results_url": f"/results/{study.slug}/",
+        **generation_panel(study),
     })
 
 
-def _status_change(request, slug, change, refused: str, done: str):
+@require_POST
+@study_view(OWN)
+def study_sharing(request, study):
+    """The owner adds a researcher, changes their role, or stops sharing."""
+    username = request.POST.get("username", "")
+    if request.POST.get("remove"):
+        if unshare(study, username):
+            messages.success(request, f"{username} no longer has access to this study.")
+        else:
+            messages.error(request, f"The study was not shared with {username!r}.")
+    else:
+        try:
+            _, created = share(study, username, request.POST.get("role", ""))
+        except ShareRefused as exc:
+            messages.error(request, f"Not shared: {exc}.")
+        else:
+            role = request.POST["role"]
+            messages.success(request, f"Shared with {username.strip()} as {role}." if created
+                             else f"{username.strip()} is now {role}.")
+    return redirect(reverse("studies:detail", args=[study.slug]) + "#sharing")
+
+
+def status_change(request, study, change, refused: str, done: str):
     """Publish or close: `change(study)` returns the problems that refused it (empty: done)."""
-    problems = change(get_object_or_404(Study, slug=slug))
+    problems = change(study)
     if problems:
         messages.error(request, f"{refused}: " + "; ".join(problems) + ".")
     else:
         messages.success(request, done)
-    return redirect("studies:detail", slug=slug)
+    return redirect("studies:detail", slug=study.slug)
 
 
 @require_POST
-@researcher_required
-def study_publish(request, slug):
-    return _status_change(request, slug, publishing.publish, "Not published", "The study is live: raters can start now.")
-
-
-@require_POST
-@researcher_required
-def study_gold(request, slug):
+@study_view(EDIT)
+def study_gold(request, study):
     """Mark the gold items (the qualification quiz) among the items listed on one page of the study page."""
-    study = get_object_or_404(Study, slug=slug)
+    slug = study.slug
     if study.status not in (Study.Status.DRAFT, Study.Status.READY):
         messages.error(request, "Gold items can only change before the study is published.")
         return redirect("studies:detail", slug=slug)
@@ -159,32 +165,25 @@ def study_gold(request, slug):
 
 
 @require_POST
-@researcher_required
-def study_close(request, slug):
-    return _status_change(request, slug, publishing.close, "Not closed",
-                          "Closed: no new tasks are handed out. Results stay available.")
-
-
-@researcher_required
-def study_progress_page(request, slug):
-    study = get_object_or_404(Study, slug=slug)
-    return render(request, "studies/progress.html", {
-        "study": study, "progress": study_progress(study),
-        "json_url": reverse("studies:progress_json", args=[study.slug]),
-    })
-
-
-@researcher_required(json=True)
-def study_progress_json(request, slug):
-    study = get_object_or_404(Study, slug=slug)
-    return JsonResponse(study_progress(study))
+@study_view(EDIT)
+def study_close(request, study):
+    return status_change(request, study, publishing.close, "Not closed",
+                         "Closed: no new tasks are handed out. Results stay available.")
 
 
 def _import_page(request, study, form, plan=None, token=None, status=200):
+    refused = plan is not None and not plan.ok
+    problems_token = problems.stage_problems(request.session, study, plan.filename, plan.problems) if refused else ""
     return render(request, "studies/import.html", {
+        "problems_shown": plan.problems[:problems.SHOWN] if refused else [],
+        "problem_kinds": problems.kinds(plan.problems) if refused else [],
+        "problems_url": reverse("studies:import_problems", args=[study.slug, problems_token]) if refused else "",
+        "preview_rows": PREVIEW_ROWS, "preview_slice": f":{PREVIEW_ROWS}",
+        "items_shown": list(plan.items.values())[:PREVIEW_ROWS] if plan is not None else [],
+        "item_motions_shown": list(plan.item_motions.items())[:PREVIEW_ROWS] if plan is not None else [],
         "study": study, "form": form, "plan": plan, "token": token,
         "digest": plan.digest() if plan is not None and plan.ok else "",
-        "columns": ",".join(imports.TABLE_COLUMNS[study.kind]),
+        "columns": ",".join(TABLE_COLUMNS[study.kind]),
         "caption": study.kind == Study.Kind.CAPTION_RANKING,
         "max_mib": f"{settings.MAX_UPLOAD_BYTES / 2**20:.0f}",
     }, status=status)
@@ -198,10 +197,10 @@ def _importable(request, study) -> bool:
     return False
 
 
-@researcher_required
-def study_import(request, slug):
+@study_view(EDIT)
+def study_import(request, study):
     """Upload → parse → preview. Nothing is stored here except the parked upload for the confirm step."""
-    study = get_object_or_404(Study, slug=slug)
+    slug = study.slug
     if not _importable(request, study):
         return redirect("studies:detail", slug=slug)
     if request.method != "POST":
@@ -211,41 +210,55 @@ def study_import(request, slug):
         return _import_page(request, study, form, status=400)
     upload = form.cleaned_data["file"]
     data = upload.read()
-    plan = imports.build_plan(study, upload.name, data)
-    token = imports.stage_upload(request.session, study, upload.name, data) if plan.ok else None
+    plan = build_plan(study, upload.name, data)
+    token = staging.stage_upload(request.session, study, upload.name, data) if plan.ok else None
     return _import_page(request, study, ImportForm(), plan=plan, token=token, status=200 if plan.ok else 400)
 
 
+@study_view(EDIT)
+def study_import_problems(request, study, token):
+    """Every problem of a refused import preview, as CSV (the page lists the first ones)."""
+    found = problems.load_problems(request.session, study, token)
+    if found is None:
+        return HttpResponse("This list of problems has expired or belongs to another session: upload the file "
+                            "again to see its problems.\n", status=410, content_type="text/plain; charset=utf-8")
+    name, body = found
+    resp = HttpResponse(body, content_type="text/csv; charset=utf-8")
+    resp["Content-Disposition"] = f'attachment; filename="{name}"'
+    return resp
+
+
 @require_POST
-@researcher_required
-def study_import_confirm(request, slug):
-    study = get_object_or_404(Study, slug=slug)
+@study_view(EDIT)
+def study_import_confirm(request, study):
+    slug = study.slug
     token = request.POST.get("token", "")
     if request.POST.get("cancel"):
-        imports.discard_staged(request.session, token)
+        staging.discard_staged(request.session, token)
         messages.info(request, "Import cancelled: nothing was stored.")
         return redirect("studies:import", slug=slug)
     if not _importable(request, study):
         return redirect("studies:detail", slug=slug)
-    staged = imports.load_staged(request.session, study, token)
+    staged = staging.load_staged(request.session, study, token)
     if staged is None:
         messages.error(request, "This preview has expired or was already imported. Upload the file again.")
         return redirect("studies:import", slug=slug)
     name, data = staged
-    plan = imports.build_plan(study, name, data)
+    plan = build_plan(study, name, data)
     if not plan.ok or plan.digest() != request.POST.get("digest"):
-        imports.discard_staged(request.session, token)
-        new_token = imports.stage_upload(request.session, study, name, data) if plan.ok else None
+        staging.discard_staged(request.session, token)
+        new_token = staging.stage_upload(request.session, study, name, data) if plan.ok else None
         messages.error(request, "The study changed since the preview, so nothing was imported. "
                                 "Check the updated preview below.")
         return _import_page(request, study, ImportForm(), plan=plan, token=new_token, status=409)
     try:
-        counts = imports.apply_plan(plan)
-    except imports.StaleImport as exc:
-        imports.discard_staged(request.session, token)
+        counts = applying.apply_plan(plan)
+    except applying.StaleImport as exc:
+        staging.discard_staged(request.session, token)
         messages.error(request, f"Nothing was imported: {exc}.")
         return redirect("studies:import", slug=slug)
-    imports.discard_staged(request.session, token)
+    staging.discard_staged(request.session, token)
+    previews.queue_study_previews(study)
     messages.success(request, f"Imported {name}: {counts['items']} item(s), {counts['candidates']} candidate(s), "
                               f"{counts['clips']} motion clip(s), {counts['systems']} new system(s).")
     return redirect("studies:detail", slug=slug)

@@ -3,6 +3,7 @@
 import { decodeClip, ClipError } from "./clipformat.js";
 import { Clock, SPEEDS } from "./clock.js";
 import { pageRecorder } from "./events.js";
+import { Surface } from "./surface.js";
 import { SkeletonView, ViewState, webglAvailable, clipBounds, frameHalfFor, defaultAzimuth, travelsFar } from "./view.js";
 
 const controllers = [];
@@ -51,6 +52,13 @@ function startLoop() {
   requestAnimationFrame(step);
 }
 
+// What the no-WebGL path says when the clip has no pre-rendered video (data-preview, set by the server).
+const NO_VIDEO = {
+  queued: "and the pre-rendered video of this motion is still being made: reload the page in a minute.",
+  failed: "and no pre-rendered video of this motion could be made.",
+  none: "and no pre-rendered video of this motion has been made yet.",
+};
+
 class Slot {
   // One clip element inside a controller.
   constructor(controller, element, key) {
@@ -66,6 +74,7 @@ class Slot {
     element.prepend(this.stage);
     if (element.dataset.label !== undefined && controller.isGrid) {
       this.stage.append(el("span", { class: "mp-label", "aria-hidden": "true", text: element.dataset.label }));
+      element.setAttribute("role", "group");
       element.setAttribute("aria-label", `Motion ${element.dataset.label}`);
     }
   }
@@ -81,15 +90,17 @@ class Slot {
     this.fallback = true;
     this.element.classList.remove("mp-loading");
     this.element.classList.add("mp-fallback");
-    const url = this.element.dataset.fallbackVideo;
+    const { fallbackVideo: url, poster, preview } = this.element.dataset;
     const note = el("div", { class: "mp-note", role: "status" });
     this.stage.append(note);
     if (!url) {
-      note.textContent = "3D playback needs WebGL, which this browser does not provide, and no pre-rendered video is available.";
+      note.textContent = `3D playback needs WebGL, which this browser does not provide, ${NO_VIDEO[preview] || NO_VIDEO.none}`;
       return;
     }
     note.textContent = "3D playback needs WebGL, which this browser does not provide: showing a pre-rendered video instead.";
-    const video = el("video", { class: "mp-video", src: url, controls: "", muted: "", playsinline: "", preload: "auto" });
+    const attrs = { class: "mp-video", src: url, controls: "", muted: "", playsinline: "", preload: "auto" };
+    if (poster) attrs.poster = poster;
+    const video = el("video", attrs);
     video.muted = true;
     video.loop = false; // loop by hand, so reaching the end is seen
     this.video = video;
@@ -170,6 +181,12 @@ export class Controller {
     }
     root.classList.add(grid ? "mp-grid" : "mp-single");
     if (!root.hasAttribute("tabindex")) root.tabIndex = 0;
+    // A tab stop needs a role and a name: say what it is and which keys work here.
+    if (!root.hasAttribute("role")) root.setAttribute("role", "group");
+    if (!root.hasAttribute("aria-label")) {
+      root.setAttribute("aria-label", `${grid ? "Synchronised motions" : "Motion player"}: Space plays or pauses, ` +
+        "arrow keys step through frames");
+    }
     root.addEventListener("keydown", (e) => this.onKey(e));
     controllers.push(this);
     this.ready = this.load();
@@ -196,29 +213,42 @@ export class Controller {
     // a grid frames every view at the same scale, so sizes compare
     const halves = ok.map((s) => frameHalfFor(clipBounds(s.clip)));
     const half = [0, 1, 2].map((a) => Math.max(...halves.map((h) => h[a])));
-    for (const s of ok) {
-      try {
-        s.view = new SkeletonView(s.stage, s.clip, this.viewState, { frameHalf: this.isGrid ? half : null });
-      } catch {
-        s.clip = null; // WebGL was there but this context could not be made (too many, lost GPU)
+    try {
+      this.surface = new Surface(this.root);
+    } catch {
+      // WebGL was there but this context could not be made (too many, lost GPU)
+      for (const s of ok) {
+        s.clip = null;
         s.showFallback();
-        continue;
       }
+      return;
+    }
+    // a view off screen is not drawn; scrolling it back in draws it again
+    const seen = new IntersectionObserver((entries) => {
+      for (const e of entries) e.target.motionView.onScreen = e.isIntersecting;
+      this.dirty = true;
+    });
+    for (const s of ok) {
+      s.view = new SkeletonView(s.stage, s.clip, this.viewState, { frameHalf: this.isGrid ? half : null });
+      this.surface.add(s.view);
+      s.stage.classList.add("mp-view");
+      s.stage.motionView = s.view;
+      seen.observe(s.stage);
       s.element.classList.remove("mp-loading");
       this.recorder.register(s.key, s.clip.nFrames);
-      this.attachOrbit(s.view.canvas);
+      this.attachOrbit(s.stage);
     }
     const live = this.slots.filter((s) => s.view);
-    if (!live.length) return;
     const nFrames = Math.max(...live.map((s) => s.clip.nFrames));
     const fps = live[0].clip.fps;
     const now = performance.now();
     this.clock = new Clock({ fps, nFrames, loop: this.loop, now });
     this.buildControls(nFrames, fps);
-    new ResizeObserver(() => {
-      for (const s of live) s.view.resize();
+    const sized = new ResizeObserver(() => {
+      this.surface.resize();
       this.dirty = true;
-    }).observe(this.root);
+    });
+    for (const e of [this.root, ...live.map((s) => s.stage)]) sized.observe(e);
     if (!prefersReducedMotion()) this.play(now);
     // a hidden page shows nothing: pause, so "played" never counts frames nobody could see
     document.addEventListener("visibilitychange", () => {
@@ -246,8 +276,8 @@ export class Controller {
       return btn;
     });
     this.loopBtn = b("mp-loop", "Loop", "Loop (L)");
-    this.followBtn = b("mp-follow", "Follow", "Camera follows the root");
-    this.traceBtn = b("mp-trace", "Trace", "Show the root trajectory");
+    this.followBtn = b("mp-follow", "Follow", "Follow the root with the camera");
+    this.traceBtn = b("mp-trace", "Trace", "Trace the root trajectory");
     const reset = b("mp-reset", "Reset view", "Reset view (R)");
     this.controls = el("div", { class: "mp-controls", role: "group", "aria-label": "Playback" },
       this.playBtn, this.scrub, this.timeLabel, el("span", { class: "mp-speeds" }, ...this.speedBtns),
@@ -271,15 +301,24 @@ export class Controller {
 
   syncControls(frame) {
     if (!this.controls) return;
+    // Called on every drawn frame: touch the DOM only where something changed (style and layout work
+    // per frame would cost the renderer its time).
     const playing = this.clock.playing;
-    this.playBtn.textContent = playing ? "❚❚" : "▶";
-    this.playBtn.setAttribute("aria-label", playing ? "Pause (Space)" : "Play (Space)");
-    this.scrub.value = String(frame);
-    this.timeLabel.textContent = `frame ${frame + 1} / ${this.nFrames} · ${(frame / this.fps).toFixed(2)} s`;
-    for (const btn of this.speedBtns) btn.setAttribute("aria-pressed", String(Number(btn.dataset.speed) === this.clock.speed));
-    this.loopBtn.setAttribute("aria-pressed", String(this.loop));
-    this.followBtn.setAttribute("aria-pressed", String(this.viewState.follow));
-    this.traceBtn.setAttribute("aria-pressed", String(this.viewState.trace));
+    const flags = `${playing}|${this.clock.speed}|${this.loop}|${this.viewState.follow}|${this.viewState.trace}`;
+    if (flags !== this.shownFlags) {
+      this.shownFlags = flags;
+      this.playBtn.textContent = playing ? "❚❚" : "▶";
+      this.playBtn.setAttribute("aria-label", playing ? "Pause (Space)" : "Play (Space)");
+      for (const btn of this.speedBtns) btn.setAttribute("aria-pressed", String(Number(btn.dataset.speed) === this.clock.speed));
+      this.loopBtn.setAttribute("aria-pressed", String(this.loop));
+      this.followBtn.setAttribute("aria-pressed", String(this.viewState.follow));
+      this.traceBtn.setAttribute("aria-pressed", String(this.viewState.trace));
+    }
+    if (frame !== this.shownFrame) {
+      this.shownFrame = frame;
+      this.scrub.value = String(frame);
+      this.timeLabel.textContent = `frame ${frame + 1} / ${this.nFrames} · ${(frame / this.fps).toFixed(2)} s`;
+    }
   }
 
   // --- actions (also used by the keyboard) -------------------------------------------------------
@@ -328,7 +367,9 @@ export class Controller {
   }
 
   live() {
-    return this.slots.filter((s) => s.view);
+    // fixed once the views are made: cached, so a tick allocates no array
+    if (!this.liveSlots || !this.clock) this.liveSlots = this.slots.filter((s) => s.view);
+    return this.liveSlots;
   }
 
   tick(now) {
@@ -341,7 +382,7 @@ export class Controller {
     let changed = this.dirty;
     for (const s of this.live()) changed = s.view.showFrame(Math.min(frame, s.clip.nFrames - 1)) || changed;
     if (changed || (this.viewState.follow && wasPlaying)) {
-      for (const s of this.live()) s.view.render();
+      this.surface.draw();
       this.renders++;
       this.syncControls(frame);
     }

@@ -1,4 +1,4 @@
-// What the rater did, sent with the ranking in the hidden `events` field (format in the README):
+// What the rater did, sent with the ranking in the hidden `events` field (format in docs/platform.md, "Playback events"):
 // whether the ranking was touched and how, how much of each clip was played, and a capped event log.
 
 export const LOG_CAP = 500;

@@ -3,31 +3,49 @@
 // reorders the list, and the hidden `events` field carries what the rater did.
 import { pageRecorder } from "./events.js";
 
-/** "2, 0,1" -> {order: [2,0,1], errors: []} for indices 0..n-1; every problem is named. */
+// The one grammar of a ranking, shared with the server (backend/raters/ranking.py) through the table
+// frontend/tests/fixtures/ranking_cases.json: commas, semicolons or spaces separate the numbers (a run counts
+// as one); the problems are the server's sentences, in the server's order.
+const SEPARATORS = /[,;\uff0c\uff1b\u3001 \t\r\n\u00a0\u3000]+/;
+export const MAX_INPUT_CHARS = 200;
+
+export function exampleRanking(n) {
+  if (n < 3) return [...Array(n).keys()].reverse().join(",");
+  return [2, 1, ...Array.from({ length: n - 3 }, (_, i) => i + 3), 0].join(",");
+}
+
+function names(numbers) {
+  return numbers.length === 1 ? String(numbers[0]) : `${numbers.slice(0, -1).join(", ")} and ${numbers.at(-1)}`;
+}
+
+/** "2, 0;1" -> {order: [2,0,1], errors: []} for indices 0..n-1; every problem is named. */
 export function parseRanking(text, n) {
-  const tokens = String(text ?? "").split(/[\s,;]+/).filter(Boolean);
+  const span = `0–${n - 1}`;
+  text = String(text ?? "");
+  if (text.length > MAX_INPUT_CHARS) {
+    return { order: null, errors: [`The answer is ${text.length} characters long; enter just the ${n} numbers ${span}.`] };
+  }
+  const tokens = text.split(SEPARATORS).filter(Boolean);
+  if (tokens.length === 0) {
+    return { order: null, errors: [`Please enter your ranking: the numbers ${span}, most preferred first (e.g. ${exampleRanking(n)}).`] };
+  }
   const errors = [];
   const order = [];
-  const seen = new Map();
-  if (tokens.length === 0) return { order: null, errors: [`Enter all ${n} numbers, most preferred first.`] };
   for (const tok of tokens) {
-    if (!/^\d+$/.test(tok)) {
-      errors.push(`"${tok}" is not a number`);
-      continue;
-    }
-    const k = Number(tok);
-    if (k >= n) {
-      errors.push(`${k} is not one of 0–${n - 1}`);
-      continue;
-    }
-    seen.set(k, (seen.get(k) ?? 0) + 1);
-    if (seen.get(k) === 2) errors.push(`${k} is listed twice`);
-    order.push(k);
+    if (/^[0-9]+$/.test(tok)) order.push(Number(tok));
+    else errors.push(`'${[...tok].length <= 20 ? tok : [...tok].slice(0, 20).join("") + "…"}' is not a number.`);
+  }
+  const seen = new Map();
+  for (const k of order) seen.set(k, (seen.get(k) ?? 0) + 1);
+  const keys = [...seen.keys()].sort((a, b) => a - b);
+  for (const k of keys) if (k >= n) errors.push(`${k} is not one of ${span}.`);
+  for (const k of keys) {
+    const c = seen.get(k);
+    if (k < n && c > 1) errors.push(`${k} is listed ${c === 2 ? "twice" : `${c} times`}.`);
   }
   const missing = [];
   for (let k = 0; k < n; k++) if (!seen.has(k)) missing.push(k);
-  if (missing.length === 1) errors.push(`${missing[0]} is missing`);
-  else if (missing.length > 1) errors.push(`${missing.join(", ")} are missing`);
+  if (missing.length) errors.push(`${names(missing)} ${missing.length === 1 ? "is" : "are"} missing.`);
   return errors.length ? { order: null, errors } : { order, errors };
 }
 
@@ -50,10 +68,16 @@ export class RankingWidget {
     this.status = document.createElement("p");
     this.status.className = "rk-status";
     this.status.setAttribute("aria-live", "polite");
-    this.errors = document.createElement("p");
-    this.errors.className = "rk-errors";
-    this.errors.setAttribute("role", "alert");
-    if (this.field) this.field.after(this.errors);
+    // One error region under the field: the server's (#ranking-errors, kept until the rater edits) or ours.
+    this.errors = form.querySelector("#ranking-errors");
+    if (!this.errors) {
+      this.errors = document.createElement("div");
+      this.errors.id = "ranking-errors";
+      this.errors.className = "errorlist ranking-errors";
+      this.errors.setAttribute("aria-live", "polite");
+      this.field?.after(this.errors);
+    }
+    const serverErrors = Number(this.errors.dataset.serverErrors) > 0;
     this.list?.after(this.status);
     this.list?.classList.add("rk-list");
     this.grabbed = null;
@@ -80,9 +104,37 @@ export class RankingWidget {
         this.writeEvents();
       }, 150);
     });
-    if (this.field?.value.trim()) this.onTyped(false); // e.g. the page was re-shown with an error
+    if (this.field?.value.trim() && !serverErrors) this.onTyped(false);
+    else if (serverErrors) this.reorderFrom(this.field.value);
     this.renumber();
     this.writeEvents();
+    if (serverErrors && this.field) {
+      // A refused ranking: the field (described by the errors) gets the focus, in view.
+      this.field.focus({ preventScroll: true });
+      this.field.scrollIntoView({ block: "center" });
+    }
+  }
+
+  /** Put the list in the typed order when it is a valid ranking; returns the parse. */
+  reorderFrom(text) {
+    const parsed = parseRanking(text, this.n);
+    if (parsed.order) {
+      for (const k of parsed.order) this.list.appendChild(this.items.find((li) => Number(li.dataset.index) === k));
+      this.renumber();
+    }
+    return parsed;
+  }
+
+  showErrors(errors) {
+    if (!errors.length) {
+      this.errors.replaceChildren();
+      this.field?.removeAttribute("aria-invalid");
+      return;
+    }
+    const p = document.createElement("p");
+    p.textContent = errors.join(" ");
+    this.errors.replaceChildren(p);
+    this.field?.setAttribute("aria-invalid", "true");
   }
 
   highlight(index, on) {
@@ -113,7 +165,7 @@ export class RankingWidget {
       this.field.value = value;
       this.field.dispatchEvent(new Event("change", { bubbles: true }));
     }
-    this.errors.textContent = "";
+    this.showErrors([]);
     this.renumber();
     this.recorder.rankingChanged(input, value);
     this.writeEvents();
@@ -121,14 +173,8 @@ export class RankingWidget {
 
   /** The rater typed in the field: reorder the list to match once it is a valid ranking. */
   onTyped(record = true) {
-    const { order, errors } = parseRanking(this.field.value, this.n);
-    if (order) {
-      for (const k of order) this.list.appendChild(this.items.find((li) => Number(li.dataset.index) === k));
-      this.renumber();
-      this.errors.textContent = "";
-    } else {
-      this.errors.textContent = errors.join("; ") + ".";
-    }
+    const { errors } = this.reorderFrom(this.field.value);
+    this.showErrors(errors);
     if (record) this.recorder.rankingChanged("typed", this.field.value);
     this.writeEvents();
   }
@@ -168,10 +214,12 @@ export class RankingWidget {
   }
 
   setGrabbed(li) {
-    if (this.grabbed) this.grabbed.setAttribute("aria-pressed", "false");
+    // The picked-up state is a class for the eye and the live status line for screen readers (a list item
+    // may not carry aria-pressed).
+    this.grabbed?.classList.remove("rk-grabbed");
     this.grabbed = li;
     if (li) {
-      li.setAttribute("aria-pressed", "true");
+      li.classList.add("rk-grabbed");
       this.status.textContent = `Item ${li.dataset.index} picked up: use the arrow keys to move it, Space to drop it.`;
     } else {
       this.status.textContent = "Dropped.";

@@ -1,5 +1,5 @@
 // Entry point for rater and researcher pages: mounts every `.motion-player`, `.motion-grid` and
-// `[data-ranking-form]` on the page (markup contract in the README's playback section).
+// `[data-ranking-form]` on the page (markup contract in docs/player.md).
 import css from "./player.css?inline";
 import { mountPlayers, installPageShortcuts } from "./controller.js";
 import { RankingWidget } from "./ranking.js";

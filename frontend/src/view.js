@@ -161,6 +161,31 @@ export class ViewState {
   }
 }
 
+let parts = null;
+/** Geometry and materials every view shares (one copy on the GPU however many players a page has). */
+function sharedParts() {
+  if (parts) return parts;
+  const soft = gpuInfo().software; // fewer triangles where the CPU rasterises them
+  parts = {
+    material: new THREE.MeshStandardMaterial({ roughness: 0.55, metalness: 0.05 }),
+    sphere: new THREE.SphereGeometry(1, soft ? 12 : 16, soft ? 8 : 12),
+    cylinder: new THREE.CylinderGeometry(1, 1, 1, soft ? 8 : 12),
+    // soft shadow: a blurred blob on the ground under every joint and bone middle (a shadow map
+    // costs a software renderer more than the whole rest of the frame)
+    blobGeom: new THREE.PlaneGeometry(1, 1).rotateX(-Math.PI / 2),
+    blobMat: new THREE.MeshBasicMaterial({
+      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 6, depthWrite: false, color: 0x000000,
+    }),
+  };
+  return parts;
+}
+
+const UP = new THREE.Vector3(0, 1, 0);
+const SCRATCH = {
+  m: new THREE.Matrix4(), q: new THREE.Quaternion(), pa: new THREE.Vector3(), pb: new THREE.Vector3(),
+  dir: new THREE.Vector3(), scale: new THREE.Vector3(),
+};
+
 export class SkeletonView {
   /** `frameHalf`: half extents (m) of the box the camera frames around the clip's centre; a grid
    * passes the largest of its clips so every view has the same scale. */
@@ -175,17 +200,14 @@ export class SkeletonView {
     this.half = frameHalf ?? frameHalfFor(bounds);
     this.radius = Math.hypot(...this.half);
 
-    this.canvas = document.createElement("canvas");
-    this.canvas.className = "mp-canvas";
-    host.appendChild(this.canvas);
-    this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: !gpuInfo().software });
-    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    this.element = host; // the stage: a Surface draws this view into its rectangle
+    this.onScreen = true;
+    this.target = new THREE.Vector3();
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(STYLE.background);
     this.scene.fog = new THREE.Fog(STYLE.background, 10, 100);
     this.camera = new THREE.PerspectiveCamera(STYLE.fov_deg, 4 / 3, 0.05, 500);
     this._buildScene(clip);
-    this.resize();
   }
 
   _buildScene(clip) {
@@ -199,8 +221,10 @@ export class SkeletonView {
     const size = Math.ceil(Math.max(4, 2.4 * this.radius) / 0.5) * 0.5;
     const ground = new THREE.Mesh(
       new THREE.PlaneGeometry(size * 2, size * 2),
-      // pushed back in depth so the grid lines and shadow on it never z-fight with it
-      new THREE.MeshLambertMaterial({ color: STYLE.ground, polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 }),
+      // Unlit: a flat floor under these two lights is one colour (hemisphere 1.6 + sun 1.8 x cos 32 deg,
+      // over pi, is 0.995 of its albedo), and it covers most pixels, which a software renderer shades
+      // one by one. Pushed back in depth so the grid lines and shadow on it never z-fight with it.
+      new THREE.MeshBasicMaterial({ color: STYLE.ground, polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 }),
     );
     ground.rotation.x = -Math.PI / 2;
     ground.position.set(cx, this.floor, cz);
@@ -213,19 +237,13 @@ export class SkeletonView {
 
     const colour = (side) => new THREE.Color(STYLE[side] ?? STYLE.centre);
     const sides = sidesFor(clip.skeleton, this.nJ);
-    const material = new THREE.MeshStandardMaterial({ roughness: 0.55, metalness: 0.05 });
-    this.joints = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 16, 12), material, this.nJ);
+    const { material, sphere, cylinder, blobGeom, blobMat } = sharedParts();
+    this.joints = new THREE.InstancedMesh(sphere, material, this.nJ);
     for (let j = 0; j < this.nJ; j++) this.joints.setColorAt(j, colour(sides[j]));
     this.bones = bonesFor(clip.skeleton, this.nJ);
-    this.boneMesh = new THREE.InstancedMesh(new THREE.CylinderGeometry(1, 1, 1, 12), material, Math.max(1, this.bones.length));
+    this.boneMesh = new THREE.InstancedMesh(cylinder, material, Math.max(1, this.bones.length));
     this.boneMesh.count = this.bones.length;
     this.bones.forEach(([, , side], b) => this.boneMesh.setColorAt(b, colour(side)));
-    // soft shadow: a blurred blob on the ground under every joint and bone middle (a shadow map
-    // costs a software renderer more than the whole rest of the frame)
-    const blobGeom = new THREE.PlaneGeometry(1, 1).rotateX(-Math.PI / 2);
-    const blobMat = new THREE.MeshBasicMaterial({
-      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 6, depthWrite: false, color: 0x000000,
-    });
     this.blobs = new THREE.InstancedMesh(blobGeom, blobMat, this.nJ + this.bones.length);
     this.blobs.renderOrder = 1;
     for (const m of [this.joints, this.boneMesh, this.blobs]) {
@@ -247,33 +265,37 @@ export class SkeletonView {
     s.add(this.trace);
   }
 
-  /** The position of joint j in frame f, from the decoded clip. */
-  jointAt(f, j) {
+  /** The position of joint j in frame f, from the decoded clip (into `out` when given: no allocation). */
+  jointAt(f, j, out = new THREE.Vector3()) {
     const o = (f * this.nJ + j) * 3;
-    return new THREE.Vector3(this.clip.positions[o], this.clip.positions[o + 1], this.clip.positions[o + 2]);
+    return out.set(this.clip.positions[o], this.clip.positions[o + 1], this.clip.positions[o + 2]);
   }
 
+  // Per-frame work writes into these scratch objects: a new frame allocates nothing (a software renderer's
+  // frame budget is small, and garbage collection pauses show as dropped frames in a grid of six).
   showFrame(f) {
     if (f === this.frame) return false;
     this.frame = f;
-    const m = new THREE.Matrix4();
-    const q = new THREE.Quaternion();
-    const up = new THREE.Vector3(0, 1, 0);
+    const { m, q, pa, pb, dir, scale } = SCRATCH;
     const jr = STYLE.joint_radius;
+    scale.set(jr, jr, jr);
+    q.identity();
     for (let j = 0; j < this.nJ; j++) {
-      m.compose(this.jointAt(f, j), q.identity(), new THREE.Vector3(jr, jr, jr));
+      m.compose(this.jointAt(f, j, pa), q, scale);
       this.joints.setMatrixAt(j, m);
     }
     const br = STYLE.bone_radius;
-    this.bones.forEach(([a, b], i) => {
-      const pa = this.jointAt(f, a);
-      const pb = this.jointAt(f, b);
-      const dir = pb.clone().sub(pa);
+    for (let i = 0; i < this.bones.length; i++) {
+      const [a, b] = this.bones[i];
+      this.jointAt(f, a, pa);
+      this.jointAt(f, b, pb);
+      dir.subVectors(pb, pa);
       const len = dir.length();
-      q.setFromUnitVectors(up, len > 1e-9 ? dir.divideScalar(len) : up);
-      m.compose(pa.add(pb).multiplyScalar(0.5), q, new THREE.Vector3(br, Math.max(len, 1e-6), br));
+      q.setFromUnitVectors(UP, len > 1e-9 ? dir.divideScalar(len) : UP);
+      scale.set(br, Math.max(len, 1e-6), br);
+      m.compose(pa.add(pb).multiplyScalar(0.5), q, scale);
       this.boneMesh.setMatrixAt(i, m);
-    });
+    }
     this.placeShadow(f);
     this.joints.instanceMatrix.needsUpdate = true;
     this.boneMesh.instanceMatrix.needsUpdate = true;
@@ -282,22 +304,21 @@ export class SkeletonView {
   }
 
   placeShadow(f) {
-    const m = new THREE.Matrix4();
-    const q = new THREE.Quaternion();
-    const put = (i, x, y, z) => {
-      const h = Math.max(0, y - this.floor);
+    const { m, q, pa, pb, scale } = SCRATCH;
+    q.identity();
+    const put = (i, p) => {
+      const h = Math.max(0, p.y - this.floor);
       const size = 0.22 + 0.3 * Math.min(h, 1.8); // higher parts cast wider, fainter blobs
-      m.compose(new THREE.Vector3(x, this.floor + 0.002, z), q, new THREE.Vector3(size, 1, size));
+      p.y = this.floor + 0.002;
+      scale.set(size, 1, size);
+      m.compose(p, q, scale);
       this.blobs.setMatrixAt(i, m);
     };
-    for (let j = 0; j < this.nJ; j++) {
-      const p = this.jointAt(f, j);
-      put(j, p.x, p.y, p.z);
+    for (let j = 0; j < this.nJ; j++) put(j, this.jointAt(f, j, pa));
+    for (let i = 0; i < this.bones.length; i++) {
+      const [a, b] = this.bones[i];
+      put(this.nJ + i, this.jointAt(f, a, pa).add(this.jointAt(f, b, pb)).multiplyScalar(0.5));
     }
-    this.bones.forEach(([a, b], i) => {
-      const p = this.jointAt(f, a).add(this.jointAt(f, b)).multiplyScalar(0.5);
-      put(this.nJ + i, p.x, p.y, p.z);
-    });
   }
 
   /** Displayed (instance) position of joint j: what is on screen, for tests. */
@@ -309,15 +330,22 @@ export class SkeletonView {
 
   updateCamera() {
     const v = this.viewState;
-    const target = new THREE.Vector3(...this.centre);
+    const target = this.target.set(...this.centre);
     if (v.follow && this.frame >= 0) {
-      const root = this.jointAt(this.frame, 0);
+      const root = this.jointAt(this.frame, 0, SCRATCH.pa);
       target.set(root.x, this.centre[1], root.z);
     }
-    const ce = Math.cos(v.elevation);
-    const dir = [ce * Math.sin(v.azimuth), Math.sin(v.elevation), ce * Math.cos(v.azimuth)];
-    const half = v.follow ? [1.1, Math.max(1, this.half[1]), 1.1] : this.half;
-    const dist = fitDistance(half, dir, (this.camera.fov * DEG) / 2, this.camera.aspect) * 1.04 * v.zoom;
+    // the fitted distance depends only on the orbit, the aspect and follow: recomputed when they change
+    const key = `${v.azimuth}|${v.elevation}|${v.follow}|${this.camera.aspect}`;
+    if (key !== this.fitKey) {
+      this.fitKey = key;
+      const ce = Math.cos(v.elevation);
+      this.dir = [ce * Math.sin(v.azimuth), Math.sin(v.elevation), ce * Math.cos(v.azimuth)];
+      const half = v.follow ? [1.1, Math.max(1, this.half[1]), 1.1] : this.half;
+      this.fit = fitDistance(half, this.dir, (this.camera.fov * DEG) / 2, this.camera.aspect) * 1.04;
+    }
+    const dir = this.dir;
+    const dist = this.fit * v.zoom;
     this.camera.position.set(target.x + dist * dir[0], target.y + dist * dir[1], target.z + dist * dir[2]);
     this.camera.lookAt(target);
     this.scene.fog.near = dist * 1.2;
@@ -330,29 +358,21 @@ export class SkeletonView {
     this.trace.visible = v.trace;
   }
 
-  render() {
+  render(renderer) {
     this.updateCamera();
-    this.renderer.render(this.scene, this.camera);
+    renderer.render(this.scene, this.camera);
   }
 
   resize() {
-    const w = Math.max(1, this.canvas.clientWidth);
-    const h = Math.max(1, this.canvas.clientHeight);
-    this.renderer.setSize(w, h, false);
-    this.camera.aspect = w / h;
+    this.camera.aspect = Math.max(1, this.element.clientWidth) / Math.max(1, this.element.clientHeight);
   }
 
   /** Page coordinates of joint j as drawn now (tests read the pixel there). */
   jointOnPage(j) {
     this.updateCamera();
     const p = this.displayedJoint(j).project(this.camera);
-    const r = this.canvas.getBoundingClientRect();
+    const r = this.element.getBoundingClientRect();
     return { x: r.left + ((p.x + 1) / 2) * r.width, y: r.top + ((1 - p.y) / 2) * r.height };
   }
 
-  dispose() {
-    this.renderer.dispose();
-    this.renderer.forceContextLoss?.();
-    this.canvas.remove();
-  }
 }

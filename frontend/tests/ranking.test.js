@@ -1,32 +1,29 @@
 // @vitest-environment happy-dom
 import { beforeEach, describe, expect, it } from "vitest";
-import { parseRanking, formatRanking, RankingWidget } from "../src/ranking.js";
+import { readFileSync } from "node:fs";
+import { dirname, join } from "node:path";
+import { fileURLToPath } from "node:url";
+import { parseRanking, formatRanking, exampleRanking, RankingWidget } from "../src/ranking.js";
 import { PlaybackRecorder } from "../src/events.js";
 
-describe("parseRanking", () => {
-  it("accepts a permutation with commas and/or spaces", () => {
-    expect(parseRanking("2,0,1", 3)).toEqual({ order: [2, 0, 1], errors: [] });
-    expect(parseRanking(" 5, 4 3;2 1 ,0 ", 6).order).toEqual([5, 4, 3, 2, 1, 0]);
-  });
+// happy-dom replaces URL, so the fixture is found by path.
+const FIXTURE = join(dirname(fileURLToPath(import.meta.url)), "fixtures", "ranking_cases.json");
+const { cases: CASES } = JSON.parse(readFileSync(FIXTURE, "utf8"));
 
-  it.each([
-    ["", 3, ["Enter all 3 numbers, most preferred first."]],
-    ["0,1,1", 3, ["1 is listed twice", "2 is missing"]],
-    ["0,1", 3, ["2 is missing"]],
-    ["0", 3, ["1, 2 are missing"]],
-    ["0,1,2,3", 3, ["3 is not one of 0–2"]],
-    ["0,x,2,1", 3, ['"x" is not a number']],
-    ["0,-1,2,1", 3, ['"-1" is not a number']],
-    ["1.5,0,2", 3, ['"1.5" is not a number', "1 is missing"]],
-    ["0,0,0,1,2", 3, ["0 is listed twice"]],
-  ])("%j of %d -> %j", (text, n, errors) => {
-    const r = parseRanking(text, n);
-    expect(r.order).toBeNull();
-    expect(r.errors).toEqual(errors);
+describe("parseRanking: the table shared with the server's parser", () => {
+  it.each(CASES.map((c) => [JSON.stringify(c.text.slice(0, 30)), c]))("%s", (_, c) => {
+    const r = parseRanking(c.text, c.n);
+    if (c.order) expect(r).toEqual({ order: c.order, errors: [] });
+    else expect(r).toEqual({ order: null, errors: c.errors });
   });
 
   it("round-trips with formatRanking", () => {
     expect(formatRanking(parseRanking("3,1,0,2", 4).order)).toBe("3,1,0,2");
+  });
+
+  it("gives the AMT example for n candidates", () => {
+    expect(exampleRanking(6)).toBe("2,1,3,4,5,0");
+    expect(exampleRanking(2)).toBe("1,0");
   });
 });
 
@@ -67,7 +64,7 @@ describe("RankingWidget", () => {
     field.value = "3,3,0";
     field.dispatchEvent(new Event("input"));
     expect(order()).toEqual([3, 1, 0, 2]);
-    expect(document.querySelector(".rk-errors").textContent).toBe("3 is listed twice; 1, 2 are missing.");
+    expect(document.querySelector("#ranking-errors").textContent).toBe("3 is listed twice. 1 and 2 are missing.");
     expect(events()).toMatchObject({ touched: true, input: "typed" });
     expect(events().log.at(-1)).toEqual([0, "rank", null, "3,3,0"]);
   });

@@ -1,4 +1,4 @@
-"""Conformance against real HumanML3D files in ../shared/reference/humanml3d (see its README).
+"""Conformance against real HumanML3D files in $MOTIONEVAL_REFERENCE/humanml3d (docs/motion-core.md).
 
 Skipped with a reason where the folder is absent; MOTIONEVAL_REFERENCE overrides its location."""
 import numpy as np
@@ -53,7 +53,7 @@ def test_joints_to_features_matches_process_file(ref, block):
 
 
 def test_contacts_match_original_features(ref):
-    # contacts are exactly those of the original features (README: 'contacts not at all' differ)
+    # contacts are exactly those of the original features (in the reference data they do not differ at all)
     mine = joints_to_features(ref["joints"])
     np.testing.assert_array_equal(mine[:, 259:], ref["vecs"][:-1, 259:])
 

@@ -1,7 +1,12 @@
-"""Playwright set-up for every e2e test: Debian's Chromium with WebGL on SwiftShader."""
+"""Fixtures of the e2e layer: Debian's Chromium with WebGL on SwiftShader, screenshots, media in a
+temporary folder, and the researcher account (logged in through a session cookie when a test needs it)."""
 from pathlib import Path
 
 import pytest
+from django.conf import settings
+from django.test import Client
+
+from tests.backend import factories
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 
@@ -15,6 +20,14 @@ def browser_type_launch_args(browser_type_launch_args):
     }
 
 
+@pytest.fixture(scope="session")
+def browser_context_args(browser_context_args):
+    """Playwright's string predicates (page.wait_for_function("…")) are evaluated with eval() in the page,
+    which the site's Content-Security-Policy forbids; the layer's tests bypass it. tests/e2e/test_csp.py
+    runs the pages under the real policy."""
+    return {**browser_context_args, "bypass_csp": True}
+
+
 @pytest.fixture
 def screenshot(page):
     """screenshot("name") saves artifacts/screenshots/name.png (kept by CI)."""
@@ -26,6 +39,20 @@ def screenshot(page):
         return path
 
     return take
+
+
+@pytest.fixture
+def researcher(db):
+    return factories.researcher()
+
+
+@pytest.fixture
+def researcher_cookie(researcher, live_server) -> dict:
+    """The researcher's session cookie for the live server (page.context.add_cookies([it]))."""
+    c = Client()
+    c.force_login(researcher)
+    return {"name": settings.SESSION_COOKIE_NAME, "value": c.cookies[settings.SESSION_COOKIE_NAME].value,
+            "url": live_server.url}
 
 
 def pytest_collection_modifyitems(items):

@@ -2,6 +2,9 @@
 
 Pages are served by a Playwright route from the built bundle (backend/static/frontend/) with clips
 made by the Python encoder from a synthetic walking figure; the last tests go through Django itself.
+
+Longer than ~400 lines on purpose: every player behaviour here shares the served bundle, the clip fixtures
+and the page helpers of this file; split, each part would repeat them.
 """
 import io
 import json
@@ -93,7 +96,7 @@ def states(page):
 
 
 def canvas_image(page, index=0) -> np.ndarray:
-    png = page.locator(".mp-canvas").nth(index).screenshot()
+    png = page.locator(".mp-view").nth(index).screenshot()
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
@@ -154,7 +157,7 @@ def test_scrub_to_frame_k_shows_the_pose_of_frame_k(site):
     # the pixel under the left wrist (joint 20) of frame 195 is drawn in the left side's blue
     page.wait_for_timeout(200)
     spot = page.evaluate("__motionPlayers[0].jointOnPage(20)")
-    box = page.locator(".mp-canvas").bounding_box()
+    box = page.locator(".mp-view").bounding_box()
     img = canvas_image(page)
     x, y = round(spot["x"] - box["x"]), round(spot["y"] - box["y"])
     patch = img[max(0, y - 2):y + 3, max(0, x - 2):x + 3].reshape(-1, 3)
@@ -187,7 +190,7 @@ def test_keyboard_shortcuts(site):
     # the view: drag to orbit, R to reset
     before = canvas_image(page)
     page.locator(".mp-play").click()
-    box = page.locator(".mp-canvas").bounding_box()
+    box = page.locator(".mp-view").bounding_box()
     page.mouse.move(box["x"] + 200, box["y"] + 200)
     page.mouse.down()
     page.mouse.move(box["x"] + 400, box["y"] + 260, steps=5)
@@ -207,7 +210,8 @@ def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
         player(site.clip(f"m{k}", walking_figure("humanml3d", n, speed=0.1 + 0.05 * k, turn=0.04 * k)), label=k)
         for k in range(6)) + "</div>"
     page = site.open(body, n=6)
-    assert page.locator(".mp-scrub").count() == 1 and page.locator(".mp-canvas").count() == 6
+    assert page.locator(".mp-scrub").count() == 1 and page.locator(".mp-view").count() == 6
+    assert page.locator("canvas").count() == 1, "a grid draws every view with one WebGL context"
     assert page.locator(".mp-label").all_inner_texts() == [str(k) for k in range(6)]
     samples = []
     start = time.time()
@@ -297,11 +301,11 @@ def test_ranking_by_typing_and_submission_carries_the_events(site):
     page = ranking_page(site, clip_frames=30)  # 1.5 s: played through before we submit
     field = page.locator('input[name="ranking"]')
     field.fill("5, 4 3")
-    assert "0, 1, 2 are missing" in page.locator(".rk-errors").inner_text()
+    assert "0, 1 and 2 are missing." in page.locator("#ranking-errors").inner_text()
     assert order(page) == [0, 1, 2, 3, 4, 5]
     field.fill("5,4,3,2,1,0")
     assert order(page) == [5, 4, 3, 2, 1, 0]
-    assert page.locator(".rk-errors").is_hidden()
+    assert page.locator("#ranking-errors").is_hidden()
     page.wait_for_function("__motionEvalRecorder.played().main.completed")
     page.get_by_role("button", name="Submit").click()
     page.wait_for_selector("#thanks")
@@ -380,9 +384,9 @@ def test_reduced_motion_starts_paused_and_resizes_with_the_page(site):
     page = site.open(player(site.clip("walk", WALK)))
     page.wait_for_timeout(500)
     assert states(page)[0]["playing"] is False and states(page)[0]["frame"] == 0
-    width = page.locator(".mp-canvas").evaluate("c => c.width")
+    width = page.locator(".mp-surface").evaluate("c => c.width")
     page.set_viewport_size({"width": 500, "height": 600})
-    page.wait_for_function(f"document.querySelector('.mp-canvas').width < {width}")
+    page.wait_for_function(f"document.querySelector('.mp-surface').width < {width}")
     page.locator(".mp-play").click()
     page.wait_for_function("__motionPlayers[0].frame > 3")
 
@@ -408,8 +412,8 @@ def test_without_webgl_the_player_shows_the_video_and_says_so(browser_type, brow
         assert page.evaluate("!!document.createElement('canvas').getContext('webgl2')") is False
         notes = page.locator(".mp-note")
         assert "showing a pre-rendered video instead" in notes.nth(0).inner_text()
-        assert "no pre-rendered video is available" in notes.nth(1).inner_text()
-        assert page.locator(".mp-canvas").count() == 0
+        assert "no pre-rendered video of this motion has been made yet" in notes.nth(1).inner_text()
+        assert page.locator(".mp-view").count() == 0
         assert all(s["fallback"] for s in states(page))
         page.wait_for_function("document.querySelector('video.mp-video').currentTime > 0.3", timeout=15000)
         page.wait_for_function("__motionEvalRecorder.played().main?.completed", timeout=15000)

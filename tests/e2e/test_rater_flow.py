@@ -14,7 +14,7 @@ from playwright.sync_api import expect
 
 from backend.raters import clock
 from backend.raters.models import Assignment, Qualification, Task
-from tests.backend.raters.helpers import gt_first, make_study
+from tests.backend.raters.helpers import gt_first, live_study
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS_IMG = ROOT / "docs" / "img"
@@ -28,7 +28,7 @@ PLAYERS_SETTLED = ("window.__motionPlayers && window.__motionPlayers.length >= 1
 def study(transactional_db, settings, tmp_path):
     settings.MEDIA_ROOT = tmp_path / "media"
     clock.reset()
-    yield make_study(n_items=4, gold=1, requires_qualification=True, quiz_size=1, items_per_assignment=3,
+    yield live_study(n_items=4, gold=1, requires_qualification=True, quiz_size=1, items_per_assignment=3,
                      ratings_per_item=1, invite_token="e2e-invite", completion_code="E2E-DONE-7",
                      title="Which description fits the motion?",
                      instructions="Watch each animation, then rank the six descriptions by how well they describe it.")

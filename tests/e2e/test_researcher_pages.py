@@ -5,14 +5,10 @@ import re
 import pytest
 from playwright.sync_api import expect
 
+from tests.backend import factories
 from tests.backend.studies.motion_files import fk_joints, npy_bytes, zip_bytes
 
 pytestmark = pytest.mark.django_db(transaction=True)
-
-
-@pytest.fixture
-def researcher_user(django_user_model):
-    return django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
 
 
 @pytest.fixture(autouse=True)
@@ -21,12 +17,12 @@ def _media(settings, tmp_path):
     settings.IMPORT_STAGING_DIR = tmp_path / "staging"
 
 
-def test_researcher_creates_imports_and_publishes(page, live_server, researcher_user, tmp_path, screenshot):
+def test_researcher_creates_imports_and_publishes(page, live_server, researcher, tmp_path, screenshot):
     base = live_server.url
     page.goto(f"{base}/studies/")
     expect(page).to_have_url(re.compile(r"/accounts/login/\?next=/studies/"))
-    page.fill("#id_username", "ada")
-    page.fill("#id_password", "pw-researcher-1")
+    page.fill("#id_username", factories.RESEARCHER)
+    page.fill("#id_password", factories.RESEARCHER_PASSWORD)
     page.keyboard.press("Enter")
     expect(page.get_by_role("heading", name="No studies yet")).to_be_visible()
     screenshot("researcher-empty-list")

@@ -1,12 +1,9 @@
 """The results page of a seeded, finished study in Chromium: every figure is rendered, downloads work,
-and a screenshot goes to artifacts/screenshots (and to docs/img/results.png for the README)."""
+and a screenshot goes to artifacts/screenshots (and to docs/img/results.png for docs/results.md)."""
 import os
 import shutil
 from pathlib import Path
 
-import pytest
-from django.conf import settings
-from django.test import Client
 from playwright.sync_api import expect
 
 from backend.results.demo import build_demo_study
@@ -16,21 +13,11 @@ FIGURES = ["rank_distribution", "mean_rank", "pl_worth", "win_rate", "cd_diagram
            "metric_agreement"]
 
 
-@pytest.fixture
-def staff_cookie(django_user_model, live_server):
-    user = django_user_model.objects.create_user("researcher", password="pw-123456", is_staff=True)
-    c = Client()
-    c.force_login(user)
-    return user, {"name": settings.SESSION_COOKIE_NAME, "value": c.cookies[settings.SESSION_COOKIE_NAME].value,
-                  "url": live_server.url}
-
-
-def test_results_page_renders_every_figure(live_server, page, screenshot, staff_cookie, settings):
+def test_results_page_renders_every_figure(live_server, page, screenshot, researcher, researcher_cookie, settings):
     settings.RESULTS_BOOTSTRAP = 1000
-    user, cookie = staff_cookie
-    build_demo_study(user, slug="tm2t-captions", n_items=20, raters_per_item=3, seed=7,
+    build_demo_study(researcher, slug="tm2t-captions", n_items=20, raters_per_item=3, seed=7,
                      title="TM2T caption ranking (simulated)")
-    page.context.add_cookies([cookie])
+    page.context.add_cookies([researcher_cookie])
     page.set_viewport_size({"width": 1280, "height": 1800})
     page.goto(f"{live_server.url}/results/tm2t-captions/", timeout=120_000)
     expect(page.locator("h1")).to_contain_text("TM2T caption ranking")
@@ -52,10 +39,10 @@ def test_results_page_renders_every_figure(live_server, page, screenshot, staff_
     shot = screenshot("results_page", full_page=True)
     top = screenshot("results_page_top", clip={"x": 0, "y": 0, "width": 1280, "height": 1800})
     docs = ROOT / "docs" / "img" / "results.png"
-    if os.environ.get("MOTIONEVAL_UPDATE_DOCS") or not docs.exists():
+    if os.environ.get("MOTIONEVAL_UPDATE_DOCS_IMG") == "1" or not docs.exists():
         docs.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(top, docs)
-        from PIL import Image  # the full page is tall: keep the README copy small (256 colours)
+        from PIL import Image  # the full page is tall: keep the docs copy small (256 colours)
 
         Image.open(shot).convert("RGB").quantize(256).save(ROOT / "docs" / "img" / "results-full.png", optimize=True)
     assert shot.exists()

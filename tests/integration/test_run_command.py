@@ -41,6 +41,8 @@ def test_run_script_serves_seeded_study(tmp_path, redis_url):
                 time.sleep(1)
         assert status == 200, (tmp_path / "run.log").read_text()[-3000:]
         assert "MOST to the LEAST" in body or "consent" in body.lower()
+        # The README quotes the full rater link that make run prints.
+        assert f"raters of the example study: http://127.0.0.1:{port}/r/demo-captions/" in (tmp_path / "run.log").read_text()
         login_status, _ = _get(f"http://127.0.0.1:{port}/accounts/login/")
         assert login_status == 200
         output = (tmp_path / "run.log").read_text()
@@ -48,14 +50,31 @@ def test_run_script_serves_seeded_study(tmp_path, redis_url):
         # Both Celery workers (models queue and web queue) answer on the platform's Redis.
         from celery import Celery
 
-        probe = Celery(broker=redis_url, backend=redis_url)
+        from worker import celery_config
+
+        probe = Celery()
+        probe.conf.update({**celery_config.settings("models"), "broker_url": redis_url, "result_backend": redis_url})
         names: set[str] = set()
         for _ in range(60):
-            names |= {name.split("@")[0] for reply in probe.control.ping(timeout=1.0) for name in reply}
+            # Worker names carry the installation (models-motioneval@host), like its keys and exchanges.
+            names |= {name.split("@")[0].split("-")[0] for reply in probe.control.ping(timeout=1.0) for name in reply}
             if {"models", "web"} <= names:
                 break
         assert {"models", "web"} <= names, output[-3000:]
-        assert probe.send_task("worker.ping", queue="models").get(timeout=30) == "pong"
+        # The model worker reports its checkpoints (a broadcast: a task could wait behind the example study's
+        # preview renders), and make run registered the built-in systems from that report.
+        replies = {}
+        for _ in range(60):
+            replies = {w: a for r in probe.control.broadcast("motioneval_checkpoints", reply=True, timeout=1.0)
+                       for w, a in r.items() if "checkpoints" in a}
+            if replies:
+                break
+        assert replies and all(isinstance(a["checkpoints"], list) for a in replies.values()), output[-3000:]
+        for _ in range(120):
+            if "Built-in systems:" in (tmp_path / "run.log").read_text():
+                break
+            time.sleep(1)
+        assert "Built-in systems:" in (tmp_path / "run.log").read_text()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         try:

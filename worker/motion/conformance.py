@@ -1,8 +1,9 @@
 """Compare this project's feature pipeline with the official outputs in the reference folder.
 
 ``python -m worker.motion.conformance [REFERENCE_DIR]`` prints the maximum absolute error per feature
-block. The folder defaults to ``$MOTIONEVAL_REFERENCE`` or ``../shared/reference`` next to the repository
-(it holds ``humanml3d/``; see its README). Nothing here is used at run time by the product.
+block. The folder is ``$MOTIONEVAL_REFERENCE``, else the test data location ``shared/reference`` beside the
+clone; it holds ``humanml3d/`` (docs/motion-core.md, "Conformance"). Nothing here is used at run time by
+the product.
 """
 from __future__ import annotations
 

@@ -16,6 +16,9 @@ same length rule; motion-token lists are sliced ``[int(start*5):int(end*5)]``. T
 segments with a random letter (``'X_' + id``); here the letters are assigned in order (A_, B_, ...), so the
 reader is deterministic. Unlike the official code (which silently skips clips whose files fail to parse),
 every problem is an error naming the file and the line.
+
+Longer than the project's ~400 lines on purpose: the official loading rules (lengths, sub-segments, crops,
+text tensors, statistics) are one contract that reads best in one place.
 """
 from __future__ import annotations
 

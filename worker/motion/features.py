@@ -16,6 +16,9 @@ TM2T ``scripts/motion_process.py``), step by step:
 8. rows 0..T-2 of [half-angle yaw velocity, root x/z velocity in the facing frame, root height, ric,
    6D rotations of joints 1..J-1, local velocities of all joints, contacts (left, right)].
 
+The root quaternions are used without ``qfix`` as the official ``get_cont6d_params`` does (see
+``joints_to_features``'s ``qfix`` option for the continuous variant).
+
 ``features_to_joints`` is the official ``recover_from_ric``. Everything computes in float64; results are
 float32 like the official files. Features are in the data set's own units (metres for HumanML3D,
 millimetres for KIT-ML, like the official KIT features); joints given to and returned by this module are
@@ -28,11 +31,11 @@ import itertools
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from . import quaternion as _quaternion
 from .quaternion import (
     IDENTITY,
     forward_kinematics,
     qbetween,
-    qfix,
     qinv,
     qmul,
     qrot,
@@ -169,14 +172,24 @@ def foot_contacts(positions, skeleton: Skeleton = HUMANML3D, feet_threshold: flo
     return detect(list(skeleton.fid_l)), detect(list(skeleton.fid_r))
 
 
-def joints_to_features(joints, skeleton: Skeleton = HUMANML3D, feet_threshold: float | None = None) -> np.ndarray:
-    """Official ``process_file``: joints (T,J,3) -> features (T-1, 263 | 251) float32."""
+def joints_to_features(joints, skeleton: Skeleton = HUMANML3D, feet_threshold: float | None = None, *,
+                       qfix: bool = False) -> np.ndarray:
+    """Official ``process_file``: joints (T,J,3) -> features (T-1, 263 | 251) float32.
+
+    ``qfix=False`` (default) is the official ``get_cont6d_params``: the IK's root quaternions are used as they
+    come, so where the root quaternion changes sign between two frames (the facing direction sweeping through
+    the back, e.g. a spin) that frame's yaw velocity (dim 0, arcsin of the delta quaternion's y) has the wrong
+    sign. Every HumanML3D file and official checkpoint carries this. ``qfix=True`` first makes successive
+    quaternions continuous (``qfix``), which gives the true yaw velocity at those frames; nothing else changes
+    (rotations, positions and velocities do not depend on a quaternion's sign)."""
     skeleton = get_skeleton(skeleton)
     pos = _canonical(_joints_array(joints, skeleton, min_frames=2), skeleton)
     t, _j = pos.shape[:2]
     feet_l, feet_r = foot_contacts(pos, skeleton, feet_threshold)
 
-    quats = qfix(inverse_kinematics(pos, skeleton, smooth_forward=True))
+    quats = inverse_kinematics(pos, skeleton, smooth_forward=True)
+    if qfix:
+        quats = _quaternion.qfix(quats)
     cont6d = quat_to_cont6d(quats)
     r_rot = quats[:, 0]
     velocity = qrot(r_rot[1:], pos[1:, 0] - pos[:-1, 0])

@@ -1,4 +1,4 @@
-"""A walking stick figure for both skeletons, for tests, benchmarks and the README's pictures.
+"""A walking stick figure for both skeletons, for tests, benchmarks and the pictures in docs/.
 
 Built from the skeleton's target offsets (metres, y up, facing +z) by swinging the limbs about their
 hips and shoulders; the root walks forward along +z and bobs.

@@ -3,7 +3,8 @@
     captions = describe(clips, checkpoint="t2m/M2T_EL4_DL4_NH8_PS", method="beam")   # one word list per clip
     motions = generate(["a person walks forward"], n_samples=3, seed=0)                # joints (T, 22, 3)
 
-Checkpoints are chosen by registry name (registry.py); the models they need (tokenizer, word vectors) are
+Checkpoints are chosen by registry name (registry.py); without one, the official model when installed, else
+the shipped demo model (``registry.default_name``); the models they need (tokenizer, word vectors) are
 found beside them, loaded once per process and kept (a few at a time). Everything runs batched on the
 default device (CUDA when available).
 
@@ -25,13 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from worker.motion.dataset import MAX_TEXT_LEN, text_tensors
+from worker.motion.dataset import MAX_TEXT_LEN, normalise, text_tensors
 from worker.motion.features import features_to_joints, joints_to_features
 from worker.motion.io import validate_features, validate_joints
 from worker.motion.skeleton import get_skeleton
 from worker.motion.text import WordVectorizer, tokenize_batch
 
-from . import checkpoints, decoding, registry
+from . import checkpoints, decoding, registry, retrieval
 
 MAX_WORDS = 200  # whitespace-separated words of a text that are tokenised at all
 METHODS = ("beam", "greedy", "sample")
@@ -45,7 +46,8 @@ class GenerationError(RuntimeError):
     """The model produced nothing usable (e.g. a motion ended before its first token)."""
 
 
-TASK_KINDS = {"motion2text": ("motion2text",), "text2motion": ("text2motion", "text2motion_transformer")}
+TASK_KINDS = {"motion2text": ("motion2text", "retrieval"),
+              "text2motion": ("text2motion", "text2motion_transformer", "retrieval")}
 
 
 @dataclass
@@ -64,7 +66,28 @@ def pipeline(name: str, task: str, device=None) -> Pipeline:
     and device (reloaded when the checkpoint file changes)."""
     entry = registry.find(name, kind=TASK_KINDS[task])
     stamp = (entry.path / "model" / "finest.tar").stat().st_mtime_ns
+    if entry.kind == retrieval.KIND:
+        return _load_retrieval(entry.path, str(device or decoding.default_device()), stamp)
     return _load_pipeline(entry, task, str(device or decoding.default_device()), stamp)
+
+
+@dataclass
+class RetrievalPipeline:
+    """A retrieval baseline with the evaluator it searches with and the tokenizer that decodes its motions."""
+    model: retrieval.Retrieval
+    tokenizer: checkpoints.Checkpoint
+    vectorizer: WordVectorizer
+
+    @property
+    def skeleton(self):
+        return get_skeleton(self.model.evaluator.model.cfg.dim_pose)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_retrieval(path, device: str, _stamp: int) -> RetrievalPipeline:
+    ret = retrieval.load(path, device=device)
+    tok = checkpoints.load(retrieval.tokenizer_path(ret), kind="tokenizer", device=device)
+    return RetrievalPipeline(ret, tok, WordVectorizer(retrieval.glove_dir(ret)))
 
 
 @functools.lru_cache(maxsize=4)
@@ -112,21 +135,29 @@ def _as_features(clip, skeleton, i: int) -> np.ndarray:
     return features
 
 
-def describe(motion, *, checkpoint: str = registry.DEFAULT_MOTION2TEXT, method: str = "beam", beam_size: int = 2,
+def describe(motion, *, checkpoint: str | None = None, method: str = "beam", beam_size: int = 2,
              max_len: int = 30, alpha: float = 0.7, top_k: int = 3, temperature: float = 1.0,
              seed: int | None = None, batch_size: int = 64, device=None) -> list[list[str]]:
     """Caption each clip (one array or a list of them): joints (T, J, 3) or raw features (T, D).
 
     ``method``: "beam" (official: beam 2, length penalty 0.7), "greedy", or "sample" (top-k, temperature,
-    seed). ``max_len`` counts sos and eos, as the official ``max_seq_len`` (30 → at most 28 words plus eos,
-    29 words when none comes). Returns, per clip, its caption as the model's words (lemmatised, lower-case;
+    seed). ``max_len`` follows the official evaluation: for beam search it is ``max_seq_len``, counting sos
+    and eos (30 → at most 28 words); for greedy and sampling it is ``max_steps`` (30 → up to 30 words). Returns, per clip, its caption as the model's words (lemmatised, lower-case;
     join with spaces to display)."""
     if method not in METHODS:
         raise InputError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     clips = _clip_list(motion)
     if not clips:
         return []
-    pipe = pipeline(checkpoint, "motion2text", device)
+    pipe = pipeline(checkpoint or registry.default_name("motion2text"), "motion2text", device)
+    if isinstance(pipe, RetrievalPipeline):
+        ev = pipe.model.evaluator
+        feats = [_as_features(clip, pipe.skeleton, i) for i, clip in enumerate(clips)]
+        short = next((i for i, f in enumerate(feats) if len(f) < ev.model.cfg.unit_length), None)
+        if short is not None:
+            raise InputError(f"clip {short}: {len(feats[short])} feature frames; at least "
+                             f"{ev.model.cfg.unit_length} are needed")
+        return pipe.model.describe_normalised([normalise(f, ev.mean, ev.std).astype(np.float32) for f in feats])
     m2t, vq = pipe.model.model, pipe.tokenizer.model
     unit, max_tokens = vq.cfg.unit_length, m2t.cfg.n_src_position - 2
     features = []
@@ -169,7 +200,7 @@ def text_inputs(texts: list[str], vectorizer: WordVectorizer) -> tuple[torch.Ten
     return torch.from_numpy(np.stack(embs)), torch.tensor(lens)
 
 
-def generate(texts, n_samples: int = 1, *, checkpoint: str = registry.DEFAULT_TEXT2MOTION, top_k: int = 100,
+def generate(texts, n_samples: int = 1, *, checkpoint: str | None = None, top_k: int = 100,
              temperature: float = 1.0, seed: int | None = None, max_tokens: int = 49, device=None
              ) -> list[list[np.ndarray]]:
     """``n_samples`` motions per text, as joints (4·n_tokens, J, 3) float32 in metres (HumanML3D 20 fps,
@@ -183,7 +214,14 @@ def generate(texts, n_samples: int = 1, *, checkpoint: str = registry.DEFAULT_TE
         raise InputError(f"n_samples must be a positive integer; got {n_samples!r}")
     if not texts:
         return []
-    pipe = pipeline(checkpoint, "text2motion", device)
+    pipe = pipeline(checkpoint or registry.default_name("text2motion"), "text2motion", device)
+    if isinstance(pipe, RetrievalPipeline):
+        text_inputs(texts, pipe.vectorizer)  # the same validation as for the models
+        tokens = tokenize_batch([" ".join(t.split()[:MAX_WORDS]) for t in texts], lowercase=True)
+        ids = pipe.model.motion_tokens(tokens, pipe.vectorizer, n_samples)
+        feats = decoding.tokens_to_features(pipe.tokenizer.model, ids, pipe.tokenizer.mean, pipe.tokenizer.std)
+        joints = [features_to_joints(f, pipe.skeleton) for f in feats]
+        return [joints[i * n_samples:(i + 1) * n_samples] for i in range(len(texts))]
     t2m, vq = pipe.model.model, pipe.tokenizer.model
     positions = getattr(t2m.cfg, "n_trg_position", None)  # the transformer's table; the GRU has no limit
     if not isinstance(max_tokens, int) or not 1 <= max_tokens <= (positions or max_tokens):

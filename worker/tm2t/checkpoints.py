@@ -7,17 +7,22 @@
 
 Module keys: tokenizer ``vq_encoder``, ``quantizer``, ``vq_decoder`` (the official file also holds a
 discriminator and optimiser states, which inference ignores); motion2text ``m2t_transformer``; text2motion
-seq2seq ``t2m_model``; text2motion transformer ``t2m_transformer``.
+seq2seq ``t2m_model``; text2motion transformer ``t2m_transformer``; evaluator (``text_mot_match``)
+``text_encoder``, ``motion_encoder``, ``movement_encoder`` (its file counts epochs as 'epoch' and 'iter', not
+'ep' and 'total_it').
 
 Official folders carry no model description, so their configuration is the ``paper`` preset of their
 ``dataset_name`` (t2m or kit), with ``official_quirks`` on. Our own folders add ``model_kind`` and every
 config field to opt.txt, so they read back to the same model. Files are loaded with
 ``torch.load(weights_only=True)`` (nothing in them is executed) and state_dicts strictly: a missing,
-unexpected or mis-shaped key is a ``CheckpointError`` that names it.
+unexpected or mis-shaped key is a ``CheckpointError`` that names it. A file weights-only loading refuses is
+reported with the global it asks for (e.g. ``builtins.open``): such a file is not a plain checkpoint and
+is never loaded any other way.
 """
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +33,7 @@ from torch import nn
 from worker.motion.dataset import load_checkpoint_meta
 from worker.motion.io import MotionFormatError
 
+from .evaluator import EvaluatorConfig, TextMotionEvaluator
 from .motion2text import MotionToText, MotionToTextConfig
 from .text2motion import TextToMotion, TextToMotionConfig
 from .text2motion_transformer import TextToMotionTransformer, TextToMotionTransformerConfig
@@ -48,6 +54,7 @@ class Kind:
     model: type
     modules: tuple[str, ...]  # checkpoint keys, each an attribute of the model ('' = the model itself)
     official_prefix: str  # how the official folder names start
+    counters: tuple[str, str] = ("ep", "total_it")  # how the file names its epoch and iteration counts
 
 
 KINDS = {k.name: k for k in (
@@ -56,11 +63,16 @@ KINDS = {k.name: k for k in (
     Kind("text2motion", TextToMotionConfig, TextToMotion, ("t2m_model",), "T2M_Seq2Seq"),
     Kind("text2motion_transformer", TextToMotionTransformerConfig, TextToMotionTransformer,
          ("t2m_transformer",), "T2M_Trans"),
+    Kind("evaluator", EvaluatorConfig, TextMotionEvaluator, ("text_encoder", "motion_encoder", "movement_encoder"),
+         "text_mot_match", ("epoch", "iter")),
 )}
 
 
+RETRIEVAL = "retrieval"  # nearest-neighbour baselines (worker.tm2t.retrieval): no network of their own
+
+
 def _module(model: nn.Module, kind: Kind, key: str) -> nn.Module:
-    return getattr(model, key) if kind.name == "tokenizer" else model
+    return getattr(model, key) if len(kind.modules) > 1 else model
 
 
 @dataclass
@@ -123,7 +135,7 @@ def write_opt(path, opt: dict) -> None:
 
 def detect_kind(folder, opt: dict) -> str | None:
     """From opt.txt's ``model_kind`` (ours) or the official folder name; None when neither tells."""
-    if opt.get("model_kind") in KINDS:
+    if opt.get("model_kind") in KINDS or opt.get("model_kind") == RETRIEVAL:
         return opt["model_kind"]
     name = Path(folder).name
     for kind in sorted(KINDS.values(), key=lambda k: -len(k.official_prefix)):
@@ -161,14 +173,38 @@ def config_from_opt(kind: Kind, folder, opt: dict):
 
 # --- loading ----------------------------------------------------------------------------------------------
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+_GLOBAL = re.compile(r"Unsupported global: GLOBAL ([\w.]+)")
+_OPCODE = re.compile(r"Unsupported operand (\d+)")
+
+
+def load_error_message(path, exc: BaseException) -> str:
+    """What to tell a user about a file ``torch.load(weights_only=True)`` refused: the global the file asks
+    for, or that it is not a torch checkpoint. Torch's own advice to retry with ``weights_only=False`` is
+    never passed on (that would run whatever the file holds); terminal colour codes are stripped."""
+    text = _ANSI.sub("", str(exc))
+    glob = _GLOBAL.search(text)
+    if glob:
+        name = glob.group(1) if "." in glob.group(1) else f"builtins.{glob.group(1)}"  # torch drops 'builtins.'
+        return (f"{path}: asks for {name}, which a checkpoint of tensors and plain containers never "
+                f"needs; it was not loaded (nothing in it was run). Re-save the weights as state_dicts.")
+    op = _OPCODE.search(text)
+    if op:
+        return f"{path}: is not a torch checkpoint or is corrupted (unsupported pickle opcode {op.group(1)})"
+    kept = [line.strip() for line in text.splitlines()
+            if line.strip() and "weights_only" not in line and "trusted source" not in line
+            and "torch.load" not in line and "add_safe_globals" not in line]
+    detail = "; ".join(kept)[:300] or type(exc).__name__
+    return f"{path}: is not a readable torch checkpoint ({type(exc).__name__}: {detail})"
+
+
 def _torch_load(path: Path) -> dict:
     if not path.is_file():
         raise CheckpointError(f"{path}: not found (a checkpoint folder needs model/finest.tar)")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 -- corrupt file, or objects weights_only loading refuses to build
-        raise CheckpointError(f"{path}: cannot be loaded with weights_only=True ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+        raise CheckpointError(load_error_message(path, exc)) from None
     if not isinstance(data, dict):
         raise CheckpointError(f"{path}: expected a dict of state_dicts, found {type(data).__name__}")
     return data
@@ -218,7 +254,9 @@ def load(folder, *, kind: str | None = None, device=None) -> Checkpoint:
             raise CheckpointError(f"{tar}: holds none of the known module keys "
                                   f"({_list(m for k in KINDS.values() for m in k.modules)}); found {_list(data)}")
     if kind is not None and found != kind:
-        raise CheckpointError(f"{folder}: is a {found} checkpoint, not a {kind}")
+        raise CheckpointError(f"{folder}: is a {found} checkpoint, not {'an' if kind[0] in 'aeiou' else 'a'} {kind}")
+    if found == RETRIEVAL:
+        raise CheckpointError(f"{folder}: is a retrieval baseline (load it with worker.tm2t.retrieval.load)")
     spec = KINDS[found]
     cfg = config_from_opt(spec, folder, opt)
     model = spec.model(cfg)
@@ -267,7 +305,8 @@ def save(folder, model: nn.Module, *, dataset: str = "t2m", mean=None, std=None,
             **dataclasses.asdict(model.cfg)}
     write_opt(folder / "opt.txt", full)
     data = {key: _module(model, kind, key).state_dict() for key in kind.modules}
-    torch.save({**data, "ep": int(ep), "total_it": int(total_it)}, folder / "model" / "finest.tar")
+    epoch_key, iter_key = kind.counters
+    torch.save({**data, epoch_key: int(ep), iter_key: int(total_it)}, folder / "model" / "finest.tar")
     if mean is not None:
         (folder / "meta").mkdir(exist_ok=True)
         np.save(folder / "meta" / "mean.npy", np.asarray(mean, np.float32), allow_pickle=False)

@@ -4,16 +4,18 @@ The models expose ``start(...) -> state`` and ``step(tokens, state) -> logits``;
 ``select(rows)``, so the loops here drop finished rows as soon as they finish (a batch is never decoded to its
 slowest member's length) and beam search reorders its beams without re-decoding anything.
 
-The rules are the official ones (``../shared/notes/tm2t_reference.md`` §4, §5.1):
-- motion→text beam search (``networks/translator.py``): keep the best ``beam_size`` of beam² extensions by
-  summed log-probability; a beam that has produced eos keeps extending and scoring; a clip stops when every
-  beam contains an eos, and its answer is the beam with the best score / length^alpha (length = first eos
-  position + 1, sos included); a clip that reaches ``max_len`` first answers with beam 0 (the best summed
-  score, no length penalty), as the official loop falls through with its default index 0.
-- sampling (text→motion ``sample_batch``, motion→text ``sample``): logits (÷ temperature) → top-k filter;
-  a row ends at the first step whose (filtered) argmax is eos; otherwise sample after zeroing sos, eos and
-  pad. A row that never ends stops at ``max_tokens`` tokens.
-- greedy: argmax until eos.
+The rules are the official ones (``docs/tm2t-reference.md`` §4, §5.1):
+- motion→text beam search (TM2T's ``networks/translator.py``): keep the best ``beam_size`` of beam²
+  extensions by summed log-probability; a beam that has produced eos keeps extending and scoring; a clip
+  stops when every beam contains an eos or when ``max_len`` positions (sos included) are filled. In both
+  cases the answer is chosen after the loop: the beam with the best score / length^alpha, length = first eos
+  position + 1 (sos included), or ``max_len`` for a beam without eos. Its words are the official caller's
+  ``ids[:length][1:-1]``: without eos that drops the last word too, so at most ``max_len - 2`` words.
+- sampling (text→motion ``sample_batch``, motion→text ``TransformerV2.sample``): logits (÷ temperature) →
+  top-k filter; a row ends at the first step whose (filtered) argmax is eos; otherwise sample after zeroing
+  sos, eos and pad. A row that never ends stops at ``max_tokens`` tokens (motion→text evaluation: 30 words,
+  the official ``max_steps=30``).
+- greedy: argmax until eos (the same function with ``sample=False``), also up to ``max_tokens``.
 
 Sampling draws its random numbers up front (one uniform per row and step, from a seeded generator) and
 samples by inverse CDF, so a seed gives the same result whatever rows finish early and on any device.
@@ -91,7 +93,10 @@ def _inverse_cdf(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
 def beam_search(model, state, n: int, *, sos: int, eos: int, beam_size: int = 2, max_len: int = 30,
                 alpha: float = 0.7) -> list[list[int]]:
     """Official beam search, batched over the n rows of ``state`` (one decoder row per row); ``max_len``
-    counts sos (and eos) as the official ``max_seq_len``. Returns each row's tokens without sos/eos."""
+    counts sos (and eos) as the official ``max_seq_len``. Returns each row's tokens without sos/eos (at most
+    ``max_len - 2``)."""
+    if max_len < 2:
+        raise ValueError(f"max_len counts sos and at least one word: it must be >= 2, got {max_len}")
     device = next(model.parameters()).device
     k = beam_size
     first = F.log_softmax(model.step(torch.full((n,), sos, dtype=torch.long, device=device), state).float(), -1)
@@ -111,25 +116,30 @@ def beam_search(model, state, n: int, *, sos: int, eos: int, beam_size: int = 2,
         seqs = seqs.gather(1, src_beam[..., None].expand(-1, -1, max_len))
         seqs[:, :, step] = top_id.view(m, k * k).gather(1, best)
         rows = (torch.arange(m, device=device)[:, None] * k + src_beam)
-        has_eos = seqs == eos
-        done = has_eos.any(-1).all(-1)
+        done = (seqs == eos).any(-1).all(-1)
+        if step == max_len - 1:  # the last position is filled: every clip answers now
+            done[:] = True
         memory_rows = None
         if done.any():
-            lens = positions.masked_fill(~has_eos, max_len).min(-1).values  # first eos + 1
-            ans = (scores / lens.float() ** alpha).argmax(-1)
-            for b in done.nonzero()[:, 0].tolist():
-                a = int(ans[b])
-                results[int(alive[b])] = seqs[b, a, 1: int(lens[b, a]) - 1].tolist()
+            _answer(seqs[done], scores[done], alive[done.cpu()], results, eos, alpha, positions)
             keep = (~done).nonzero()[:, 0]
             if len(keep) == 0:
                 break
             alive, seqs, scores, rows, memory_rows = alive[keep.cpu()], seqs[keep], scores[keep], rows[keep], keep
         state = state.select(rows.reshape(-1), memory_rows)
-    for b, i in enumerate(alive.tolist()):
-        if results[i] is None:  # reached max_len before every beam ended: beam 0, cut at its eos if any
-            seq = seqs[b, 0].tolist()
-            results[i] = seq[1: seq.index(eos)] if eos in seq else seq[1:]
+    if max_len <= 2:  # no step ran: answer from the first step's beams
+        _answer(seqs, scores, alive, results, eos, alpha, positions)
     return results
+
+
+def _answer(seqs, scores, rows, results, eos: int, alpha: float, positions) -> None:
+    """The official choice after the loop: per clip the beam with the best score / length^alpha (length = first
+    eos position + 1, else max_len), cut to its length and stripped of the first and last id."""
+    lens = positions.masked_fill(seqs != eos, len(positions)).min(-1).values
+    ans = (scores / lens.float() ** alpha).argmax(-1)
+    for b, i in enumerate(rows.tolist()):
+        a = int(ans[b])
+        results[i] = seqs[b, a, 1: int(lens[b, a]) - 1].tolist()
 
 
 # --- building the models' inputs and reading their outputs ----------------------------------------------------
@@ -154,8 +164,10 @@ def captions(m2t, token_lists: list[list[int]], *, method: str = "beam", beam_si
              alpha: float = 0.7, top_k: int | None = 3, temperature: float = 1.0, seed: int | None = None,
              batch_size: int = 64, cached: bool = True) -> list[list[int]]:
     """Word ids (no sos/eos) for each motion token list. Clips are decoded in chunks of ``batch_size``, sorted
-    by length so that little padding is encoded. ``method``: beam, greedy or sample; ``max_len`` counts sos and
-    eos (official ``max_seq_len``)."""
+    by length so that little padding is encoded. ``method``: beam, greedy or sample. For beam search
+    ``max_len`` is the official ``max_seq_len`` (sos and eos counted: at most ``max_len - 2`` words); for greedy
+    and sampling it is the official ``max_steps`` (up to ``max_len`` words), both 30 in the official
+    evaluation."""
     device = next(m2t.parameters()).device
     out: list[list[int]] = [[] for _ in token_lists]
     for chunk in _length_sorted_chunks([len(t) for t in token_lists], batch_size):
@@ -165,7 +177,7 @@ def captions(m2t, token_lists: list[list[int]], *, method: str = "beam", beam_si
                               max_len=max_len, alpha=alpha)
         elif method in ("greedy", "sample"):
             ids = sample(m2t, state, len(chunk), sos=TEXT_SOS, eos=TEXT_EOS, pad=m2t.cfg.trg_pad,
-                         max_tokens=max_len - 1, top_k=top_k, temperature=temperature,
+                         max_tokens=max_len, top_k=top_k, temperature=temperature,
                          seed=None if seed is None else seed + chunk[0], greedy=method == "greedy")
         else:
             raise ValueError(f"method must be beam, greedy or sample; got {method!r}")

@@ -1,7 +1,7 @@
 """TM2T motion→text: a post-LN encoder–decoder transformer from motion tokens to words.
 
 The official ``TransformerV2`` (jadore801120-style with TM2T's differences, see
-``../shared/notes/tm2t_reference.md`` §4): embeddings × √d_model plus a sinusoidal table that is a persistent
+``docs/tm2t-reference.md`` §4): embeddings × √d_model plus a sinusoidal table that is a persistent
 buffer (``*.position_enc.positional_encoding``), no dropout after it and no final LayerNorm; attention
 projections with biases; LayerNorm eps 1e-6 after each residual; the output projection tied to the decoder's
 word embedding (both keys are in the state_dict). Masks as the official code: the source mask hides motion pad

@@ -6,6 +6,13 @@ relative to the root: the official release unpacked there gives ``t2m/VQVAEV3_CB
 ``t2m/M2T_EL4_DL4_NH8_PS``, ``t2m/T2M_Seq2Seq_NML1_Ear_SME0_N`` (and ``kit/…``); the project's own trained
 folders are found the same way. A name may also be given as its last part when only one folder has it.
 
+The demo models shipped in the repository (``worker/tm2t/demo_checkpoints``, trained on MotionEval-Synth by
+``python -m worker.train.demo``) are always offered too, under the prefix ``demo/``: ``demo/tokenizer``,
+``demo/m2t``, ``demo/t2m`` and ``demo/evaluator`` (these names are stable; a folder of the same name under the
+root takes precedence). The default motion2text / text2motion checkpoints are the official ones when they are
+installed under the root, else the demo ones (``default_name``), so a fresh clone describes and generates
+with no set-up. ``discover(root)`` with an explicit root lists that tree alone.
+
 A motion2text or text2motion folder needs a tokenizer: opt.txt's ``tokenizer_name`` (a sibling folder's name
 or a registry name), else the only tokenizer beside it. Word vectors (the official ``glove/`` folder,
 ``our_vab_*``) are looked for in ``<folder>/glove``, ``$MOTIONEVAL_GLOVE``, ``<root>/glove`` and
@@ -22,8 +29,16 @@ from .checkpoints import CheckpointError, dataset_of, detect_kind, read_opt
 ROOT_ENV = "MOTIONEVAL_CHECKPOINTS"
 GLOVE_ENV = "MOTIONEVAL_GLOVE"
 DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "var" / "checkpoints"
-DEFAULT_MOTION2TEXT = "t2m/M2T_EL4_DL4_NH8_PS"
-DEFAULT_TEXT2MOTION = "t2m/T2M_Seq2Seq_NML1_Ear_SME0_N"
+OFFICIAL_MOTION2TEXT = "t2m/M2T_EL4_DL4_NH8_PS"
+OFFICIAL_TEXT2MOTION = "t2m/T2M_Seq2Seq_NML1_Ear_SME0_N"
+DEMO_ROOT = Path(__file__).resolve().parent / "demo_checkpoints"
+DEMO_PREFIX = "demo"
+DEMO_TOKENIZER = "demo/tokenizer"
+DEMO_MOTION2TEXT = "demo/m2t"
+DEMO_TEXT2MOTION = "demo/t2m"
+DEMO_EVALUATOR = "demo/evaluator"
+_DEFAULTS = {"motion2text": (OFFICIAL_MOTION2TEXT, DEMO_MOTION2TEXT),
+             "text2motion": (OFFICIAL_TEXT2MOTION, DEMO_TEXT2MOTION)}
 _MAX_DEPTH = 3
 
 
@@ -35,6 +50,7 @@ class Entry:
     official: bool
     dataset: str
     opt: dict = field(compare=False, hash=False, repr=False)
+    root: Path | None = field(default=None, compare=False, hash=False, repr=False)  # the tree it was found in
 
     def describe(self) -> str:
         return f"{self.name} ({self.kind or 'unknown kind'}{', official' if self.official else ''})"
@@ -45,8 +61,33 @@ def checkpoints_root() -> Path:
 
 
 def discover(root=None) -> dict[str, Entry]:
-    """All checkpoint folders under ``root``, by name."""
-    root = Path(root) if root is not None else checkpoints_root()
+    """All checkpoint folders by name: under ``root`` alone when given, else under the configured root plus
+    the shipped demo models (``demo/…``)."""
+    if root is not None:
+        return _discover_tree(Path(root))
+    found = _discover_tree(checkpoints_root())
+    for name, entry in _discover_tree(DEMO_ROOT, DEMO_PREFIX).items():
+        found.setdefault(name, entry)
+    return found
+
+
+def default_name(task: str) -> str:
+    """The checkpoint ``describe`` (task 'motion2text') or ``generate`` ('text2motion') use by default: the
+    official one when installed, else the shipped demo model."""
+    official, demo = _DEFAULTS[task]
+    return official if official in _discover_tree(checkpoints_root()) else demo
+
+
+def __getattr__(name: str) -> str:
+    """``DEFAULT_MOTION2TEXT`` / ``DEFAULT_TEXT2MOTION``: ``default_name`` of that task, looked up on each
+    access (installing the official models changes them without a restart)."""
+    task = {"DEFAULT_MOTION2TEXT": "motion2text", "DEFAULT_TEXT2MOTION": "text2motion"}.get(name)
+    if task is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return default_name(task)
+
+
+def _discover_tree(root: Path, prefix: str = "") -> dict[str, Entry]:
     found: dict[str, Entry] = {}
     if not root.is_dir():
         return found
@@ -60,9 +101,9 @@ def discover(root=None) -> dict[str, Entry]:
                         opt = read_opt(sub / "opt.txt")
                     except CheckpointError:
                         opt = {}
-                    name = sub.relative_to(root).as_posix()
+                    name = "/".join(p for p in (prefix, sub.relative_to(root).as_posix()) if p)
                     found[name] = Entry(name, sub, detect_kind(sub, opt), "model_kind" not in opt,
-                                        dataset_of(sub, opt), opt)
+                                        dataset_of(sub, opt), opt, root)
                 else:
                     nxt.append(sub)
         level = nxt
@@ -77,9 +118,9 @@ def _listing(entries: dict[str, Entry], kinds: tuple[str, ...] | None = None) ->
 def find(name: str, *, kind: str | tuple[str, ...] | None = None, root=None) -> Entry:
     """The entry called ``name`` (its relative path, or its last part if unique); ``kind`` (one or several)
     is checked when the folder tells its kind."""
-    root = Path(root) if root is not None else checkpoints_root()
     kinds = (kind,) if isinstance(kind, str) else kind
     entries = discover(root)
+    root = Path(root) if root is not None else checkpoints_root()
     entry = entries.get(str(name).strip("/"))
     if entry is None:
         matches = [e for e in entries.values() if e.path.name == name]
@@ -97,8 +138,8 @@ def find(name: str, *, kind: str | tuple[str, ...] | None = None, root=None) -> 
 
 
 def tokenizer_for(entry: Entry, root=None) -> Entry:
-    root = Path(root) if root is not None else checkpoints_root()
     entries = discover(root)
+    root = Path(root) if root is not None else checkpoints_root()
     tokenizers = [e for e in entries.values() if e.kind == "tokenizer"]
     wanted = entry.opt.get("tokenizer_name")
     if wanted:
@@ -116,7 +157,7 @@ def tokenizer_for(entry: Entry, root=None) -> Entry:
 
 
 def glove_dir_for(entry: Entry, root=None, prefix: str = "our_vab") -> Path:
-    root = Path(root) if root is not None else checkpoints_root()
+    root = Path(root) if root is not None else entry.root if entry.root is not None else checkpoints_root()
     candidates = [entry.path / "glove"]
     if os.environ.get(GLOVE_ENV):
         candidates.append(Path(os.environ[GLOVE_ENV]))

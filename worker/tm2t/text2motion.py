@@ -3,7 +3,7 @@ over word vectors and a GRU-cell decoder over motion tokens with "early" attenti
 state attends the text before the token is fed), output projection tied to the token embedding.
 
 Names follow the official ``Seq2SeqText2MotModel`` (``text_encoder``, ``motion_decoder_step``) so the released
-weights load strictly (``../shared/notes/tm2t_reference.md`` §5.1; 16,953,856 parameters, 28 keys). The text
+weights load strictly (``docs/tm2t-reference.md`` §5.1; 16,953,856 parameters, 28 keys). The text
 encoder sees the word vectors only: the official model has no POS input (no ``pos_emb`` key), although its
 data loader hands it the one-hots too.
 

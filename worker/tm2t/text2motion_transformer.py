@@ -3,7 +3,7 @@
 Encoder input: word vectors through ``encoder.emb`` (Linear without bias) × √d_model plus sinusoidal
 positions, source mask from the caption lengths. Decoder: motion tokens, exactly the motion2text decoder
 (post-LN, tied projection, key/value cache); see motion2text.py for the shared blocks.
-(``../shared/notes/tm2t_reference.md`` §5.2.) The ``paper`` preset has 3 encoder and 3 decoder layers as
+(``docs/tm2t-reference.md`` §5.2.) The ``paper`` preset has 3 encoder and 3 decoder layers as
 in the paper; the official script's default is 6/6 (``n_layers``).
 """
 from __future__ import annotations

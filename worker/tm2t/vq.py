@@ -2,7 +2,7 @@
 motion tokens (one per 4 frames) and back.
 
 Parameter names follow the official ``VQEncoderV3`` / ``Quantizer`` / ``VQDecoderV3`` so that the released
-``VQVAEV3_CB1024_CMT_H1024_NRES3`` weights load strictly (``../shared/notes/tm2t_reference.md`` §3):
+``VQVAEV3_CB1024_CMT_H1024_NRES3`` weights load strictly (``docs/tm2t-reference.md`` §3):
 
     encoder   main.{0,3} Conv1d(k4,s2,p1), main.{1,4} LeakyReLU, main.{2,5} ResBlock   (12 keys)
     quantizer embedding.weight (n_codes, dim_code)                                   (1 key)

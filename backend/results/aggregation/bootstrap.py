@@ -8,7 +8,7 @@ Schemes
   intervals are conservative (~99 % for a nominal 95 %). We rescale each statistic's replicates about the
   point estimate so their variance is the two-way moment estimate V_raters + V_items − V_rankings
   (never below the larger one-way variance nor above the pigeonhole one), from three smaller one-way
-  bootstraps. Simulated coverage is then close to nominal with and without rater/item effects (README).
+  bootstraps. Simulated coverage is then close to nominal with and without rater/item effects (docs/results.md).
 - "pigeonhole": the raw, conservative two-way intervals.
 - "raters" / "items": one-way cluster bootstrap over that unit only.
 - "rankings": whole rankings resampled as if independent (ignores clustering; for comparison).

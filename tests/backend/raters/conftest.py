@@ -4,8 +4,8 @@ from backend.raters import clock
 
 
 @pytest.fixture(autouse=True)
-def _media_and_clock(settings, tmp_path):
-    settings.MEDIA_ROOT = tmp_path / "media"
+def _clock():
+    """Every test starts on the real clock (tests move it to skip the minimum seconds per task)."""
     clock.reset()
     yield
     clock.reset()

@@ -3,12 +3,12 @@ import hashlib
 import io
 
 import numpy as np
-from django.contrib.auth import get_user_model
 from django.core.files.base import ContentFile
 
 from backend.raters import clock
 from backend.raters.models import Task
 from backend.studies.models import Candidate, Item, MotionClip, Study, System
+from tests.backend.factories import make_study
 from worker.render.synthetic import walking_figure
 
 # Distinctive names, so a test can prove that none of them reaches a rater's page.
@@ -33,15 +33,6 @@ def systems(n: int) -> list[System]:
     return out
 
 
-def researcher(username="researcher", staff=True):
-    User = get_user_model()
-    user, created = User.objects.get_or_create(username=username, defaults={"is_staff": staff})
-    if created:
-        user.set_password("pw-123456")
-        user.save()
-    return user
-
-
 CAPTIONS = ["walks forward and waves the left hand", "jumps up twice", "sits down on a chair", "turns around and kneels",
             "kicks with the right foot", "runs in a circle", "climbs stairs", "throws a ball overhand"]
 
@@ -52,11 +43,12 @@ OTHERS = ["a person walks slowly in place", "someone steps to the side and stops
           "a person shuffles backwards", "someone raises both arms above the head"]
 
 
-def make_study(kind=Study.Kind.CAPTION_RANKING, n_items=4, n_candidates=6, gold=0, slug="s1", **fields) -> Study:
+def live_study(kind=Study.Kind.CAPTION_RANKING, n_items=4, n_candidates=6, gold=0, slug="s1", **fields) -> Study:
+    """A live study with items (plus `gold` gold items) whose candidates come from distinctive systems."""
     fields.setdefault("status", Study.Status.LIVE)
     fields.setdefault("candidates_per_item", n_candidates)
     fields.setdefault("title", f"Study {slug}")
-    study = Study.objects.create(slug=slug, kind=kind, owner=researcher(), **fields)
+    study = make_study(slug=slug, kind=kind, **fields)
     syss = systems(n_candidates)
     for i in range(n_items + gold):
         is_gold = i >= n_items

@@ -1,5 +1,6 @@
-"""Raters asking for work at the same moment never over-fill an item (the study row is locked while a
-task is chosen) and, on the default SQLite file, never fail with "database is locked"."""
+"""Raters asking for work at the same moment never over-fill an item (the item row is claimed with SKIP
+LOCKED and its slots recounted under the lock) and, on the default SQLite file, never fail with "database is
+locked"."""
 import os
 import subprocess
 import sys
@@ -10,10 +11,10 @@ from pathlib import Path
 import pytest
 from django.db import connection
 
-from backend.raters import engine, providers
+from backend.raters import assignments, providers
 from backend.raters.models import Task
 
-from .helpers import make_study
+from .helpers import live_study
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -23,22 +24,22 @@ ROOT = Path(__file__).resolve().parents[3]
 def test_simultaneous_requests_fill_each_slot_once():
     if connection.vendor == "sqlite":
         pytest.skip("needs PostgreSQL (the PostgreSQL pass of scripts/test.sh runs it)")
-    study = make_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
-    assignments = [engine.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
+    study = live_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
+    started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
                    for k in range(10)]
-    barrier = threading.Barrier(len(assignments))
+    barrier = threading.Barrier(len(started))
     errors = []
 
     def work(a):
         try:
             barrier.wait()
-            engine.current_task(a)
+            assignments.current_task(a)
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
         finally:
             connection.close()
 
-    threads = [threading.Thread(target=work, args=(a,)) for a in assignments]
+    threads = [threading.Thread(target=work, args=(a,)) for a in started]
     for t in threads:
         t.start()
     for t in threads:
@@ -51,6 +52,46 @@ def test_simultaneous_requests_fill_each_slot_once():
     assert sorted(Task.objects.values_list("shift", flat=True)) == [0, 0, 0, 1, 1, 1]
 
 
+@pytest.mark.django_db(transaction=True)
+@pytest.mark.postgres
+def test_whole_assignments_at_once_keep_exactly_k_distinct_raters_and_the_shifts():
+    """Thirty raters work through their assignments at the same time, each task submitted as soon as it is
+    given: every item ends with exactly ratings_per_item distinct raters, one of each cyclic shift."""
+    if connection.vendor == "sqlite":
+        pytest.skip("needs PostgreSQL (the PostgreSQL pass of scripts/test.sh runs it)")
+    k, n_items, per_rater = 3, 12, 4
+    study = live_study(n_items=n_items, n_candidates=4, ratings_per_item=k, items_per_assignment=per_rater,
+                       attention_check_rate=0)
+    started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{r}"), consent=True)
+               for r in range(30)]
+    barrier = threading.Barrier(len(started))
+    errors = []
+
+    def work(a):
+        try:
+            barrier.wait()
+            while (t := assignments.current_task(a)) is not None:
+                Task.objects.filter(pk=t.pk).update(status=Task.Status.ACCEPTED)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+        finally:
+            connection.close()
+
+    threads = [threading.Thread(target=work, args=(a,)) for a in started]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    accepted = Task.objects.filter(status=Task.Status.ACCEPTED)
+    assert accepted.count() == k * n_items  # 36 slots; 30 raters x 4 wanted 120
+    for item_id in set(accepted.values_list("item_id", flat=True)):
+        rows = accepted.filter(item_id=item_id)
+        assert len(set(rows.values_list("assignment__rater_id", flat=True))) == k
+        assert sorted(rows.values_list("shift", flat=True)) == list(range(k))
+    assert not Task.objects.filter(status=Task.Status.PENDING).exists()
+
+
 SQLITE_SCRIPT = textwrap.dedent("""
     import threading
     import django
@@ -58,25 +99,25 @@ SQLITE_SCRIPT = textwrap.dedent("""
     from django.core.management import call_command
     call_command("migrate", verbosity=0)
     from django.db import connection
-    from backend.raters import engine, providers
+    from backend.raters import assignments, providers
     from backend.raters.models import Task
-    from tests.backend.raters.helpers import make_study
+    from tests.backend.raters.helpers import live_study
 
-    study = make_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
-    assignments = [engine.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
+    study = live_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
+    started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
                    for k in range(12)]
-    barrier, errors = threading.Barrier(len(assignments)), []
+    barrier, errors = threading.Barrier(len(started)), []
 
     def work(a):
         try:
             barrier.wait()
-            engine.current_task(a)
+            assignments.current_task(a)
         except Exception as exc:
             errors.append(repr(exc))
         finally:
             connection.close()
 
-    threads = [threading.Thread(target=work, args=(a,)) for a in assignments]
+    threads = [threading.Thread(target=work, args=(a,)) for a in started]
     [t.start() for t in threads]
     [t.join() for t in threads]
     print("errors", len(errors), errors[:1], "tasks", Task.objects.count())

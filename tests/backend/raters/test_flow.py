@@ -1,15 +1,18 @@
-"""The rater flow through HTTP: consent, task pages, and every server-side rule of issue 2 point 5."""
+"""The rater flow through HTTP: consent, task pages, and every server-side rule of issue 2 point 5.
+
+Longer than ~400 lines on purpose: one test per server-side rule, all driving the same HTTP flow.
+"""
 import json
 import re
 
 import pytest
 from django.test import Client
 
-from backend.raters import clock, engine
+from backend.raters import clock, pool, submission
 from backend.raters.models import Assignment, Rater, Task
 from backend.studies.models import Study, System
 
-from .helpers import SYSTEM_NAMES, answer, gt_first, join, make_study, next_task
+from .helpers import SYSTEM_NAMES, answer, gt_first, join, live_study, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -22,7 +25,7 @@ def stored():
 # ---------------------------------------------------------------- start, rules, consent
 
 def test_rules_are_shown_before_the_rater_starts(client):
-    make_study(attention_check_rate=0.2, require_full_playback=True, requires_qualification=True, gold=2, quiz_size=2)
+    live_study(attention_check_rate=0.2, require_full_playback=True, requires_qualification=True, gold=2, quiz_size=2)
     html = client.get("/r/s1/").content.decode()
     consent_at = html.index('name="consent"')
     for rule in ("At least 20 seconds per task", "Reloading the page does not restart the timer", "Attention checks",
@@ -33,7 +36,7 @@ def test_rules_are_shown_before_the_rater_starts(client):
 
 
 def test_decline_consent_ends_with_the_no_consent_code(client):
-    make_study(code_no_consent="NOCONSENT1")
+    live_study(code_no_consent="NOCONSENT1")
     response = join(client, Study.objects.get(), consent="decline")
     assert response["Location"] == "/r/s1/done/"
     a = Assignment.objects.get()
@@ -46,7 +49,7 @@ def test_decline_consent_ends_with_the_no_consent_code(client):
 
 def test_unknown_study_and_unpublished_study(client):
     assert client.get("/r/nope/").status_code == 404
-    make_study(status=Study.Status.DRAFT)
+    live_study(status=Study.Status.DRAFT)
     response = client.get("/r/s1/")
     assert response.status_code == 403 and b"not open yet" in response.content
 
@@ -54,7 +57,7 @@ def test_unknown_study_and_unpublished_study(client):
 # ---------------------------------------------------------------- the task page
 
 def test_task_page_markup_wording_progress_and_no_system_names(client):
-    study = make_study(items_per_assignment=3)
+    study = live_study(items_per_assignment=3)
     join(client, study)
     response = client.get("/r/s1/next/")
     url = response["Location"]
@@ -68,7 +71,7 @@ def test_task_page_markup_wording_progress_and_no_system_names(client):
     assert "frontend/rater.js" in page and 'type="module"' in page
     clip = Task.objects.get().item.motion
     assert (f'<div class="motion-player" data-clip-url="/clips/{clip.uid}.mclip" data-skeleton="humanml3d" '
-            f'data-fps="20" data-fallback-video="/clips/{clip.uid}.mp4"></div>') in page
+            f'data-fps="20" data-preview="none"><noscript>') in page  # no video URL until one is rendered
     for name in SYSTEM_NAMES:
         assert name not in page and name not in url
     task = Task.objects.get()
@@ -78,7 +81,7 @@ def test_task_page_markup_wording_progress_and_no_system_names(client):
 
 
 def test_motion_ranking_page_has_a_synchronised_grid_labelled_by_index(client):
-    study = make_study(kind=Study.Kind.MOTION_RANKING, n_candidates=4)
+    study = live_study(kind=Study.Kind.MOTION_RANKING, n_candidates=4)
     join(client, study)
     page = client.get(client.get("/r/s1/next/")["Location"]).content.decode()
     assert "<div class=\"motion-grid\" data-sync>" in page
@@ -87,16 +90,6 @@ def test_motion_ranking_page_has_a_synchronised_grid_labelled_by_index(client):
     assert "a person" in page  # the description
     for name in SYSTEM_NAMES:
         assert name not in page
-
-
-def test_placeholder_when_clip_urls_do_not_resolve(monkeypatch):
-    from backend.raters.templatetags import raters_tags
-
-    monkeypatch.setattr(raters_tags, "_url", lambda name, clip: None)
-    clip = make_study(n_items=1).items.get().motion
-    html = raters_tags.motion_player(clip, 3)
-    assert 'data-label="3"' in html and "Motion player placeholder" in html
-    assert "40 frames at 20 fps (2.0 s), skeleton humanml3d, 22 joints" in html and "tests" not in html
 
 
 # ---------------------------------------------------------------- rankings
@@ -110,7 +103,7 @@ def test_placeholder_when_clip_urls_do_not_resolve(monkeypatch):
     ("0," * 20000, "characters long"),
 ])
 def test_malformed_ranking_is_refused_and_nothing_is_stored(client, ranking, message):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     before = stored()
@@ -128,7 +121,7 @@ def test_malformed_ranking_is_refused_and_nothing_is_stored(client, ranking, mes
 
 
 def test_accepted_submission_stores_ranking_as_indices_and_candidates(client):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     answer(client, task, "2, 1, 3, 4, 5, 0", events=json.dumps({"touched": True, "played": {"main": {"fraction": 1, "completed": True}}}))
@@ -143,7 +136,7 @@ def test_accepted_submission_stores_ranking_as_indices_and_candidates(client):
 # ---------------------------------------------------------------- forged and foreign tasks, double submits
 
 def test_forged_task_id_is_404_and_stores_nothing(client):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     before = stored()
@@ -151,13 +144,13 @@ def test_forged_task_id_is_404_and_stores_nothing(client):
         response = method(f"/r/s1/task/{task.pk + 999}/", {"ranking": "0,1,2,3,4,5"})
         assert response.status_code == 404 and b"No such task" in response.content
     assert client.post("/r/s1/task/abc/", {"ranking": "0,1,2,3,4,5"}).status_code == 404
-    other = make_study(slug="s2")
+    other = live_study(slug="s2")
     assert client.post(f"/r/{other.slug}/task/{task.pk}/", {"ranking": "0,1,2,3,4,5"}).status_code == 404
     assert stored() == before
 
 
 def test_another_raters_task_is_403_and_stores_nothing(client):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     intruder = Client()
@@ -171,7 +164,7 @@ def test_another_raters_task_is_403_and_stores_nothing(client):
 
 
 def test_double_submission_is_counted_once(client):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     assert answer(client, task, "0,1,2,3,4,5").status_code == 302
@@ -185,13 +178,13 @@ def test_double_submission_is_counted_once(client):
     # Another submit of the same task while the engine sees it pending: the conditional update counts it once.
     stale = Task.objects.get(pk=task.pk)
     stale.status = Task.Status.PENDING
-    assert engine.submit(stale, "5,4,3,2,1,0", "").kind == "duplicate"
+    assert submission.submit(stale, "5,4,3,2,1,0", "").kind == "duplicate"
 
 
 # ---------------------------------------------------------------- the 20-second rule
 
 def test_reload_keeps_first_served_at(client):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     first = Task.objects.get(pk=task.pk).first_served_at
@@ -206,7 +199,7 @@ def test_reload_keeps_first_served_at(client):
 
 
 def test_too_fast_is_stored_rejected_told_and_the_item_returns_to_the_pool(client):
-    study = make_study(n_items=2, ratings_per_item=1, items_per_assignment=2)
+    study = live_study(n_items=2, ratings_per_item=1, items_per_assignment=2)
     join(client, study)
     task = next_task(client, study)
     response = answer(client, task, "0,1,2,3,4,5", wait=7)
@@ -214,7 +207,7 @@ def test_too_fast_is_stored_rejected_told_and_the_item_returns_to_the_pool(clien
     task.refresh_from_db()
     assert task.status == Task.Status.REJECTED_TOO_FAST and task.ranking == [0, 1, 2, 3, 4, 5]
     assert "7 s" in task.status_reason
-    assert not engine.accepted_tasks(study).exists()  # excluded from results
+    assert not pool.accepted_tasks(study).exists()  # excluded from results
     # Told why on the next page, and moved on to another item.
     follow = client.get(response["Location"], follow=True)
     page = follow.content.decode()
@@ -235,7 +228,7 @@ def test_too_fast_is_stored_rejected_told_and_the_item_returns_to_the_pool(clien
 
 def test_first_served_is_set_by_the_server_not_the_post(client):
     """A POST for a task that was never served counts from zero: too fast."""
-    study = make_study()
+    study = live_study()
     join(client, study)
     url = client.get("/r/s1/next/")["Location"]
     clock.advance(60)
@@ -246,7 +239,7 @@ def test_first_served_is_set_by_the_server_not_the_post(client):
 # ---------------------------------------------------------------- distinct raters, pool, counterbalancing
 
 def test_each_item_gets_exactly_k_distinct_raters(client):
-    study = make_study(n_items=3, ratings_per_item=2, items_per_assignment=2)
+    study = live_study(n_items=3, ratings_per_item=2, items_per_assignment=2)
     clients = [Client() for _ in range(4)]
     for c in clients:
         join(c, study)
@@ -265,8 +258,8 @@ def test_each_item_gets_exactly_k_distinct_raters(client):
 
 
 def test_counterbalancing_gives_rater_k_cyclic_shift_k(client):
-    study = make_study(n_items=1, ratings_per_item=6, items_per_assignment=1)
-    base = engine.base_order(study.items.get(), study.seed)
+    study = live_study(n_items=1, ratings_per_item=6, items_per_assignment=1)
+    base = pool.base_order(study.items.get(), study.seed)
     tasks = []
     for _ in range(6):
         c = Client()
@@ -279,11 +272,11 @@ def test_counterbalancing_gives_rater_k_cyclic_shift_k(client):
     for position in range(6):
         assert sorted(t.shown_order[position] for t in tasks) == sorted(base)
     # Not the id order: the base order is a seeded shuffle (the same seed gives the same order).
-    assert base == engine.base_order(study.items.get(), study.seed)
+    assert base == pool.base_order(study.items.get(), study.seed)
 
 
 def test_a_freed_slot_is_refilled_with_its_shift(client):
-    study = make_study(n_items=1, ratings_per_item=3, items_per_assignment=1)
+    study = live_study(n_items=1, ratings_per_item=3, items_per_assignment=1)
     raters = [Client() for _ in range(4)]
     tasks = []
     for c in raters[:3]:
@@ -300,7 +293,7 @@ def test_a_freed_slot_is_refilled_with_its_shift(client):
 # ---------------------------------------------------------------- expiry
 
 def test_abandoned_task_expires_and_returns_to_the_pool(client):
-    study = make_study(n_items=1, ratings_per_item=1, assignment_timeout_minutes=30)
+    study = live_study(n_items=1, ratings_per_item=1, assignment_timeout_minutes=30)
     join(client, study)
     task = next_task(client, study)
     other = Client()
@@ -323,7 +316,7 @@ def test_expire_tasks_management_command(client):
 
     from django.core.management import call_command
 
-    study = make_study(assignment_timeout_minutes=10)
+    study = live_study(assignment_timeout_minutes=10)
     join(client, study)
     task = next_task(client, study)
     out = StringIO()
@@ -338,7 +331,7 @@ def test_expire_tasks_management_command(client):
 # ---------------------------------------------------------------- events and the full-playback rule
 
 def test_full_playback_is_required_before_submit(client):
-    study = make_study(kind=Study.Kind.MOTION_RANKING, n_candidates=3, require_full_playback=True)
+    study = live_study(kind=Study.Kind.MOTION_RANKING, n_candidates=3, require_full_playback=True)
     join(client, study)
     task = next_task(client, study)
     before = stored()
@@ -354,7 +347,7 @@ def test_full_playback_is_required_before_submit(client):
 
 
 def test_full_playback_of_the_one_motion_in_caption_ranking(client):
-    study = make_study(require_full_playback=True)
+    study = live_study(require_full_playback=True)
     join(client, study)
     task = next_task(client, study)
     response = answer(client, task, "0,1,2,3,4,5", events=json.dumps({"played": {"main": {"fraction": 0.5, "completed": True}}}))
@@ -373,7 +366,7 @@ def test_full_playback_of_the_one_motion_in_caption_ranking(client):
     ("", {"received": False}),
 ])
 def test_invalid_events_are_tolerated_and_recorded_as_such(client, raw, expected):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     assert answer(client, task, "0,1,2,3,4,5", events=raw).status_code == 302
@@ -383,20 +376,20 @@ def test_invalid_events_are_tolerated_and_recorded_as_such(client, raw, expected
 
 
 def test_event_log_is_capped(client):
-    study = make_study()
+    study = live_study()
     join(client, study)
     task = next_task(client, study)
     events = {"touched": True, "log": [{"t": i, "type": "play", "pad": "x" * 100} for i in range(1000)], "junk": "dropped"}
     answer(client, task, "0,1,2,3,4,5", events=json.dumps(events))
     task.refresh_from_db()
-    assert len(json.dumps(task.events)) <= engine.MAX_EVENTS_BYTES
+    assert len(json.dumps(task.events)) <= submission.MAX_EVENTS_BYTES
     assert "junk" not in task.events and task.events["touched"] is True and task.events["log_truncated"]
 
 
 # ---------------------------------------------------------------- completion
 
 def test_completion_page_shows_the_code(client):
-    study = make_study(n_items=2, items_per_assignment=2, completion_code="DONE-42")
+    study = live_study(n_items=2, items_per_assignment=2, completion_code="DONE-42")
     join(client, study)
     while (t := next_task(client, study)) is not None:
         answer(client, t)
@@ -409,7 +402,7 @@ def test_completion_page_shows_the_code(client):
 
 
 def test_inhouse_study_without_a_code_gives_each_assignment_its_own(client):
-    study = make_study(n_items=2, items_per_assignment=1, ratings_per_item=2)
+    study = live_study(n_items=2, items_per_assignment=1, ratings_per_item=2)
     codes = []
     for _ in range(2):
         c = Client()
@@ -421,7 +414,7 @@ def test_inhouse_study_without_a_code_gives_each_assignment_its_own(client):
 
 
 def test_closing_the_study_ends_assignments_at_the_next_task(client):
-    study = make_study(items_per_assignment=3)
+    study = live_study(items_per_assignment=3)
     join(client, study)
     answer(client, next_task(client, study))
     Study.objects.filter(pk=study.pk).update(status=Study.Status.CLOSED)

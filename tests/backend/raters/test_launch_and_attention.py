@@ -3,20 +3,19 @@ import numpy as np
 import pytest
 from django.test import Client
 
-from backend.raters import attention, engine
+from backend.raters import attention, launch, pool
 from backend.raters.models import Assignment, Task
-from backend.studies import publishing
 from backend.studies.models import Item, Study, System
 from worker.motion.features import mirror_joints
 
-from .helpers import answer, gt_first, gt_last, join, make_study, next_task
+from .helpers import answer, gt_first, gt_last, join, live_study, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
 
 def test_prepare_launch_names_what_is_missing():
-    study = make_study(n_items=0, provider=Study.Provider.PROLIFIC, requires_qualification=True, attention_check_rate=0.7)
-    problems = " | ".join(engine.prepare_launch(study))
+    study = live_study(n_items=0, provider=Study.Provider.PROLIFIC, requires_qualification=True, attention_check_rate=0.7)
+    problems = " | ".join(launch.prepare_launch(study))
     assert "no items to rate" in problems
     assert "needs gold items" in problems
     assert "attention-check rate above 50%" in problems
@@ -24,30 +23,30 @@ def test_prepare_launch_names_what_is_missing():
 
 
 def test_gold_items_need_one_ground_truth():
-    study = make_study(gold=2, requires_qualification=True)
-    gold = engine.gold_items(study).first()
+    study = live_study(gold=2, requires_qualification=True)
+    gold = pool.gold_items(study).first()
     gold.candidates.filter(system__kind=System.Kind.GROUND_TRUTH).delete()
     assert any("gold items do not have exactly one ground-truth candidate" in p and gold.external_id in p
-               for p in engine.prepare_launch(study))
-    assert engine.prepare_launch(make_study(slug="s2", requires_qualification=True, quiz_size=0)) == []
+               for p in launch.prepare_launch(study))
+    assert launch.prepare_launch(live_study(slug="s2", requires_qualification=True, quiz_size=0)) == []
 
 
 def test_only_gold_items_is_not_launchable():
-    study = make_study(n_items=0, gold=2)
-    assert any("no items to rate" in p for p in engine.prepare_launch(study))
+    study = live_study(n_items=0, gold=2)
+    assert any("no items to rate" in p for p in launch.prepare_launch(study))
 
 
 def test_launchable_study_without_checks_has_no_problems():
-    assert engine.prepare_launch(make_study()) == []
+    assert launch.prepare_launch(live_study()) == []
     assert not Item.objects.exclude(check_kind="").exists()
 
 
 def test_caption_checks_other_clip_and_left_right_swap():
-    study = make_study(n_items=6, attention_check_rate=0.2, status=Study.Status.DRAFT)
-    assert engine.prepare_launch(study) == []
-    checks = list(engine.check_items(study).prefetch_related("candidates__system"))
+    study = live_study(n_items=6, attention_check_rate=0.2, status=Study.Status.DRAFT)
+    assert launch.prepare_launch(study) == []
+    checks = list(pool.check_items(study).prefetch_related("candidates__system"))
     assert {c.check_kind for c in checks} == {Item.Check.OTHER_CLIP, Item.Check.LR_SWAP}
-    gt_captions = {i.pk: attention.ground_truth(i).text for i in engine.regular_items(study)}
+    gt_captions = {i.pk: attention.ground_truth(i).text for i in pool.regular_items(study)}
     for check in checks:
         source = check.check_source
         assert check.motion_id == source.motion_id and check.study_id == study.pk and not check.is_gold
@@ -64,7 +63,7 @@ def test_caption_checks_other_clip_and_left_right_swap():
         else:
             assert text in gt_captions.values() and text != gt_captions[source.pk]
     # Built once: a second launch check does not add more.
-    assert engine.prepare_launch(study) == [] and engine.check_items(study).count() == len(checks)
+    assert launch.prepare_launch(study) == [] and pool.check_items(study).count() == len(checks)
 
 
 def test_swap_left_right_keeps_case():
@@ -73,10 +72,10 @@ def test_swap_left_right_keeps_case():
 
 
 def test_motion_checks_frozen_reversed_and_mirrored_only_when_a_side_is_named():
-    study = make_study(kind=Study.Kind.MOTION_RANKING, n_items=8, n_candidates=3, attention_check_rate=0.3)
-    assert engine.prepare_launch(study) == []
+    study = live_study(kind=Study.Kind.MOTION_RANKING, n_items=8, n_candidates=3, attention_check_rate=0.3)
+    assert launch.prepare_launch(study) == []
     kinds = {}
-    for check in engine.check_items(study).prefetch_related("candidates__system", "candidates__motion"):
+    for check in pool.check_items(study).prefetch_related("candidates__system", "candidates__motion"):
         assert check.text == check.check_source.text
         gt = attention.ground_truth(check).motion
         bad = next(c for c in check.candidates.all() if c.system.kind == System.Kind.ATTENTION).motion
@@ -96,15 +95,15 @@ def test_motion_checks_frozen_reversed_and_mirrored_only_when_a_side_is_named():
 
 
 def test_publishing_runs_prepare_launch_and_goes_live():
-    study = make_study(status=Study.Status.DRAFT, n_items=3, attention_check_rate=0.2)
-    assert publishing.publish(study) == []
+    study = live_study(status=Study.Status.DRAFT, n_items=3, attention_check_rate=0.2)
+    assert launch.publish(study) == []
     study.refresh_from_db()
-    assert study.status == Study.Status.LIVE and engine.check_items(study).exists()
-    broken = make_study(slug="s2", status=Study.Status.DRAFT, provider=Study.Provider.PROLIFIC, completion_code="C",
+    assert study.status == Study.Status.LIVE and pool.check_items(study).exists()
+    broken = live_study(slug="s2", status=Study.Status.DRAFT, provider=Study.Provider.PROLIFIC, completion_code="C",
                         attention_check_rate=0.2)
-    problems = publishing.publish(broken)
+    problems = launch.publish(broken)
     assert any("failed attention check, no consent" in p for p in problems)
-    assert not engine.check_items(broken).exists()  # refused: nothing built
+    assert not pool.check_items(broken).exists()  # refused: nothing built
 
 
 def _run(client, study, fail=()):
@@ -122,8 +121,8 @@ def _run(client, study, fail=()):
 
 
 def test_checks_are_mixed_in_at_the_rate_never_first_and_passed_checks_are_accepted(client):
-    study = make_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25)
-    assert engine.prepare_launch(study) == []
+    study = live_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25)
+    assert launch.prepare_launch(study) == []
     tasks = _run(client, study)
     assert len(tasks) == 4 and [t.purpose for t in tasks].count(Task.Purpose.ATTENTION) == 1
     assert tasks[0].purpose == Task.Purpose.RATING
@@ -133,13 +132,13 @@ def test_checks_are_mixed_in_at_the_rate_never_first_and_passed_checks_are_accep
     rated = {t.item_id for t in tasks if t.purpose == Task.Purpose.RATING}
     assert check.item.check_source_id not in rated
     # Checks are not results.
-    assert not engine.accepted_tasks(study).filter(purpose=Task.Purpose.ATTENTION).exists()
-    assert engine.accepted_tasks(study).count() == 3
+    assert not pool.accepted_tasks(study).filter(purpose=Task.Purpose.ATTENTION).exists()
+    assert pool.accepted_tasks(study).count() == 3
 
 
 def test_a_failed_check_marks_the_work_and_warns(client):
-    study = make_study(n_items=8, items_per_assignment=4, attention_check_rate=0.34, max_failed_checks=3)
-    engine.prepare_launch(study)
+    study = live_study(n_items=8, items_per_assignment=4, attention_check_rate=0.34, max_failed_checks=3)
+    launch.prepare_launch(study)
     join(client, study)
     while (t := next_task(client, study)).purpose != Task.Purpose.ATTENTION:
         answer(client, t)
@@ -152,14 +151,14 @@ def test_a_failed_check_marks_the_work_and_warns(client):
 
 
 def test_too_many_failed_checks_end_the_assignment_with_the_failed_code(client):
-    study = make_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25, max_failed_checks=1,
+    study = live_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25, max_failed_checks=1,
                        code_failed_attention="FAILED-7")
-    engine.prepare_launch(study)
+    launch.prepare_launch(study)
     tasks = _run(client, study, fail=(0,))
     a = Assignment.objects.get()
     assert a.status == Assignment.Status.FAILED_ATTENTION and a.completion_code == "FAILED-7"
     # The rater's ratings leave the results and their items go back to the pool.
-    assert not engine.accepted_tasks(study).exists()
+    assert not pool.accepted_tasks(study).exists()
     assert all(Task.objects.get(pk=t.pk).status != Task.Status.ACCEPTED for t in tasks if t.purpose == Task.Purpose.RATING)
     page = client.get("/r/s1/done/").content.decode()
     assert "attention checks were failed" in page and "FAILED-7" in page
@@ -171,8 +170,8 @@ def test_too_many_failed_checks_end_the_assignment_with_the_failed_code(client):
 
 
 def test_too_fast_check_is_too_fast_not_failed(client):
-    study = make_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25, max_failed_checks=1)
-    engine.prepare_launch(study)
+    study = live_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25, max_failed_checks=1)
+    launch.prepare_launch(study)
     join(client, study)
     while (t := next_task(client, study)).purpose != Task.Purpose.ATTENTION:
         answer(client, t)

@@ -2,11 +2,12 @@
 import pytest
 from django.test import Client
 
-from backend.raters import engine
+from backend.raters import launch
 from backend.raters.models import Assignment, Qualification, Rater, Task
 from backend.studies.models import Study
+from tests.backend import factories
 
-from .helpers import SYSTEM_NAMES, answer, gt_last, join, make_study, next_task, researcher
+from .helpers import SYSTEM_NAMES, answer, gt_last, join, live_study, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -21,7 +22,7 @@ def nothing_stored():
 # ---------------------------------------------------------------- in-house
 
 def test_invite_token_is_required_once_then_kept_in_the_session(client):
-    study = make_study(invite_token="tok-123")
+    study = live_study(invite_token="tok-123")
     assert client.get("/r/s1/").status_code == 403
     wrong = client.get("/r/s1/", {"invite": "nope"})
     assert wrong.status_code == 403 and b"not valid" in wrong.content
@@ -33,7 +34,7 @@ def test_invite_token_is_required_once_then_kept_in_the_session(client):
 
 
 def test_anonymous_id_is_one_per_browser_across_studies(client):
-    a, b = make_study(slug="a"), make_study(slug="b")
+    a, b = live_study(slug="a"), live_study(slug="b")
     join(client, a)
     join(client, b)
     assert Rater.objects.count() == 1
@@ -43,7 +44,7 @@ def test_anonymous_id_is_one_per_browser_across_studies(client):
 
 
 def test_consent_without_a_session_is_refused(client):
-    make_study()
+    live_study()
     response = client.post("/r/s1/consent/", {"consent": "agree"})
     assert response.status_code == 403 and nothing_stored()
 
@@ -51,7 +52,7 @@ def test_consent_without_a_session_is_refused(client):
 # ---------------------------------------------------------------- Prolific
 
 def prolific_study(**fields):
-    return make_study(provider=Study.Provider.PROLIFIC, completion_code="C0MPLETE", code_failed_attention="FAILCHK",
+    return live_study(provider=Study.Provider.PROLIFIC, completion_code="C0MPLETE", code_failed_attention="FAILCHK",
                       code_no_consent="NOCONS", **fields)
 
 
@@ -89,7 +90,7 @@ def test_prolific_no_consent_code(client):
 def test_prolific_failed_attention_code_and_custom_redirect(client):
     study = prolific_study(n_items=8, items_per_assignment=3, attention_check_rate=0.25, max_failed_checks=1,
                            completion_redirect="https://example.org/back?code={code}&x=1")
-    assert engine.prepare_launch(study) == []
+    assert launch.prepare_launch(study) == []
     join(client, study, PROLIFIC_PID=PID)
     while (t := next_task(client, study)) is not None:
         answer(client, t, gt_last(t) if t.purpose == Task.Purpose.ATTENTION else None)
@@ -107,7 +108,7 @@ def test_a_new_pid_in_the_link_is_a_new_rater(client):
 # ---------------------------------------------------------------- MTurk-style parameters
 
 def test_mturk_preview_shows_instructions_and_stores_nothing(client):
-    make_study(provider=Study.Provider.MTURK_LEGACY)
+    live_study(provider=Study.Provider.MTURK_LEGACY)
     response = client.get("/r/s1/", {"assignmentId": "ASSIGNMENT_ID_NOT_AVAILABLE", "hitId": "H1"})
     page = response.content.decode()
     assert response.status_code == 200 and "Accept the HIT to start" in page and 'name="consent"' not in page
@@ -117,7 +118,7 @@ def test_mturk_preview_shows_instructions_and_stores_nothing(client):
 
 
 def test_mturk_parameters_and_external_submit(client):
-    study = make_study(provider=Study.Provider.MTURK_LEGACY, n_items=1, items_per_assignment=1, completion_code="MT-OK")
+    study = live_study(provider=Study.Provider.MTURK_LEGACY, n_items=1, items_per_assignment=1, completion_code="MT-OK")
     join(client, study, workerId="A1B2C3", assignmentId="ASG9", hitId="HIT7", turkSubmitTo="https://workersandbox.mturk.com")
     a = Assignment.objects.get()
     assert a.rater.external_id == "A1B2C3" and a.external == {
@@ -130,7 +131,7 @@ def test_mturk_parameters_and_external_submit(client):
 
 
 def test_mturk_submit_target_must_be_mturk(client):
-    make_study(provider=Study.Provider.MTURK_LEGACY)
+    live_study(provider=Study.Provider.MTURK_LEGACY)
     response = client.get("/r/s1/", {"workerId": "W1", "assignmentId": "A", "turkSubmitTo": "https://evil.example"})
     assert response.status_code == 400 and nothing_stored()
 
@@ -138,10 +139,10 @@ def test_mturk_submit_target_must_be_mturk(client):
 # ---------------------------------------------------------------- preview as a rater
 
 def test_staff_preview_stores_nothing(client):
-    study = make_study(status=Study.Status.DRAFT, requires_qualification=True, gold=1, quiz_size=1,
+    study = live_study(status=Study.Status.DRAFT, requires_qualification=True, gold=1, quiz_size=1,
                        attention_check_rate=0.2)
-    engine.prepare_launch(study)
-    client.force_login(researcher())
+    launch.prepare_launch(study)
+    client.force_login(factories.researcher())
     page = client.get("/r/s1/?preview=1").content.decode()
     assert "Preview as a rater: nothing is stored" in page and "At least 20 seconds per task" in page
     assert 'href="/r/s1/preview/0/"' in page
@@ -168,9 +169,9 @@ def test_staff_preview_stores_nothing(client):
 
 
 def test_preview_is_for_staff_only(client):
-    make_study()
+    live_study()
     assert client.get("/r/s1/?preview=1").status_code == 403
     assert client.get("/r/s1/preview/0/").status_code == 403
-    client.force_login(researcher("someone", staff=False))
+    client.force_login(factories.researcher("someone", staff=False))
     assert client.get("/r/s1/?preview=1").status_code == 403
     assert nothing_stored()

@@ -2,10 +2,10 @@
 import pytest
 from django.test import Client
 
-from backend.raters import engine
+from backend.raters import pool, qualification
 from backend.raters.models import Assignment, Qualification, Rater, Task
 
-from .helpers import answer, gt_first, gt_last, join, make_study, next_task
+from .helpers import answer, gt_first, gt_last, join, live_study, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -14,7 +14,7 @@ PID = "5f0c1a2b3c4d5e6f7a8b9c0d"
 
 def quiz_study(**fields):
     fields.setdefault("quiz_size", 2)
-    return make_study(n_items=3, gold=3, requires_qualification=True, items_per_assignment=2, **fields)
+    return live_study(n_items=3, gold=3, requires_qualification=True, items_per_assignment=2, **fields)
 
 
 def test_quiz_pass_records_the_qualification_then_tasks_follow(client):
@@ -35,7 +35,7 @@ def test_quiz_pass_records_the_qualification_then_tasks_follow(client):
     assert "Task 1 of 2" in client.get(f"/r/s1/task/{t.pk}/").content.decode()
     # Quiz answers are not results.
     answer(client, t)
-    assert list(engine.accepted_tasks(study)) == [Task.objects.get(pk=t.pk)]
+    assert list(pool.accepted_tasks(study)) == [Task.objects.get(pk=t.pk)]
 
 
 def test_quiz_fail_ends_the_assignment_with_the_score(client):
@@ -67,7 +67,7 @@ def test_pass_fraction_is_a_share_of_the_quiz(client):
 
 @pytest.mark.parametrize("n, fraction, needed", [(3, 1.0, 3), (3, 2 / 3, 2), (3, 0.5, 2), (4, 0.75, 3), (5, 0.0, 1), (0, 1.0, 0)])
 def test_required_correct(n, fraction, needed):
-    assert engine.quiz_required_correct(n, fraction) == needed
+    assert qualification.quiz_required_correct(n, fraction) == needed
 
 
 def test_invalid_quiz_answer_is_refused_like_any_ranking(client):
@@ -80,10 +80,10 @@ def test_invalid_quiz_answer_is_refused_like_any_ranking(client):
 
 def _history(approved: int, rejected: int = 0, returned: int = 0):
     """A Prolific rater with reviewed work in an earlier study."""
-    old = make_study(slug="old", n_items=approved + rejected + returned, n_candidates=2)
+    old = live_study(slug="old", n_items=approved + rejected + returned, n_candidates=2)
     rater = Rater.objects.create(provider="prolific", external_id=PID)
     a = Assignment.objects.create(study=old, rater=rater, status=Assignment.Status.COMPLETED)
-    items = list(engine.regular_items(old))
+    items = list(pool.regular_items(old))
     outcomes = ["approved"] * approved + ["rejected"] * rejected + ["returned"] * returned
     for pos, (item, review) in enumerate(zip(items, outcomes, strict=True)):
         status = Task.Status.ACCEPTED if review == "approved" else Task.Status.REJECTED_BY_RESEARCHER
@@ -93,7 +93,7 @@ def _history(approved: int, rejected: int = 0, returned: int = 0):
 
 def test_approval_record_qualifies_without_the_quiz(client):
     rater = _history(approved=20, returned=3)
-    assert engine.approval_record(rater) == engine.ApprovalRecord(approved=20, rejected=0)
+    assert qualification.approval_record(rater) == qualification.ApprovalRecord(approved=20, rejected=0)
     study = quiz_study(provider="prolific", qualify_min_approval_rate=0.95, qualify_min_approved_tasks=20)
     join(client, study, PROLIFIC_PID=PID, STUDY_ID="st", SESSION_ID="se")
     t = next_task(client, study)

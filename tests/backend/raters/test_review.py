@@ -2,10 +2,11 @@
 import pytest
 from django.test import Client
 
-from backend.raters import engine
+from backend.raters import pool, qualification
 from backend.raters.models import Assignment, Task
+from tests.backend import factories
 
-from .helpers import SYSTEM_NAMES, answer, join, make_study, next_task, researcher
+from .helpers import SYSTEM_NAMES, answer, join, live_study, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -15,7 +16,7 @@ REASON = "ranked every item in the same order regardless of content"
 @pytest.fixture
 def done_study():
     """Two items, one rating each, both done by one rater."""
-    study = make_study(n_items=2, ratings_per_item=1, items_per_assignment=2)
+    study = live_study(n_items=2, ratings_per_item=1, items_per_assignment=2)
     rater = Client()
     join(rater, study)
     while (t := next_task(rater, study)) is not None:
@@ -23,103 +24,97 @@ def done_study():
     return study
 
 
-@pytest.fixture
-def staff(client):
-    client.force_login(researcher())
-    return client
-
-
 def test_review_pages_are_staff_only(client, done_study):
     a = Assignment.objects.get()
     for url in ("/studies/s1/work/", f"/studies/s1/work/{a.pk}/"):
         response = client.get(url)
         assert response.status_code == 302 and "/accounts/login/" in response["Location"]
-    client.force_login(researcher("visitor", staff=False))
+    client.force_login(factories.researcher("visitor", staff=False))
     assert client.get("/studies/s1/work/").status_code == 403
     assert client.post(f"/studies/s1/work/{a.pk}/review/", {"action": "approve"}).status_code == 403
     assert Assignment.objects.get().review == Assignment.Review.PENDING
 
 
-def test_list_and_detail_show_the_work(staff, done_study):
+def test_list_and_detail_show_the_work(rc, done_study):
     a = Assignment.objects.get()
-    page = staff.get("/studies/s1/work/").content.decode()
+    page = rc.get("/studies/s1/work/").content.decode()
     assert f'href="/studies/s1/work/{a.pk}/"' in page and "Completed" in page
-    detail = staff.get(f"/studies/s1/work/{a.pk}/").content.decode()
+    detail = rc.get(f"/studies/s1/work/{a.pk}/").content.decode()
     assert "item0" in detail and "item1" in detail
     assert SYSTEM_NAMES[0] in detail  # researchers do see the systems
-    assert staff.get("/studies/s1/work/?status=completed&review=pending").status_code == 200
+    assert rc.get("/studies/s1/work/?status=completed&review=pending").status_code == 200
 
 
-def test_reject_needs_a_reason_and_then_requeues_the_items(staff, done_study):
+def test_reject_needs_a_reason_and_then_requeues_the_items(rc, done_study):
     a = Assignment.objects.get()
-    response = staff.post(f"/studies/s1/work/{a.pk}/review/", {"action": "reject", "reason": "bad"}, follow=True)
+    response = rc.post(f"/studies/s1/work/{a.pk}/review/", {"action": "reject", "reason": "bad"}, follow=True)
     assert b"at least 4 words" in response.content
     assert Task.objects.filter(status=Task.Status.ACCEPTED).count() == 2
     assert b"All places are taken" in Client().get("/r/s1/").content
 
-    staff.post(f"/studies/s1/work/{a.pk}/review/", {"action": "reject", "reason": REASON})
+    rc.post(f"/studies/s1/work/{a.pk}/review/", {"action": "reject", "reason": REASON})
     a.refresh_from_db()
     assert (a.review, a.review_reason) == (Assignment.Review.REJECTED, REASON)
     assert set(Task.objects.values_list("status", "review", "status_reason")) == {
         (Task.Status.REJECTED_BY_RESEARCHER, "rejected", REASON)}
-    assert not engine.accepted_tasks(done_study).exists()
+    assert not pool.accepted_tasks(done_study).exists()
     # Both items are back in the pool.
     other = Client()
     join(other, done_study)
     assert {next_task(other, done_study).item_id} <= set(Task.objects.values_list("item_id", flat=True))
-    assert engine.approval_record(a.rater) == engine.ApprovalRecord(approved=0, rejected=2)
+    assert qualification.approval_record(a.rater) == qualification.ApprovalRecord(approved=0, rejected=2)
 
 
-def test_return_requeues_without_counting_against_the_rater(staff, done_study):
+def test_return_requeues_without_counting_against_the_rater(rc, done_study):
     a = Assignment.objects.get()
-    staff.post(f"/studies/s1/work/{a.pk}/review/", {"action": "return"})
+    rc.post(f"/studies/s1/work/{a.pk}/review/", {"action": "return"})
     a.refresh_from_db()
     assert a.review == Assignment.Review.RETURNED
     assert set(Task.objects.values_list("status", "review")) == {(Task.Status.REJECTED_BY_RESEARCHER, "returned")}
-    assert engine.approval_record(a.rater) == engine.ApprovalRecord(approved=0, rejected=0)
+    assert qualification.approval_record(a.rater) == qualification.ApprovalRecord(approved=0, rejected=0)
     join(other := Client(), done_study)
     assert next_task(other, done_study) is not None
 
 
-def test_approve_counts_for_the_record_and_overrides_a_rejection(staff, done_study):
+def test_approve_counts_for_the_record_and_overrides_a_rejection(rc, done_study):
     a = Assignment.objects.get()
-    staff.post(f"/studies/s1/work/{a.pk}/review/", {"action": "reject", "reason": REASON})
-    staff.post(f"/studies/s1/work/{a.pk}/review/", {"action": "approve"})
+    rc.post(f"/studies/s1/work/{a.pk}/review/", {"action": "reject", "reason": REASON})
+    rc.post(f"/studies/s1/work/{a.pk}/review/", {"action": "approve"})
     a.refresh_from_db()
     assert a.review == Assignment.Review.APPROVED
     assert set(Task.objects.values_list("status", "review")) == {(Task.Status.ACCEPTED, "approved")}
-    assert engine.approval_record(a.rater) == engine.ApprovalRecord(approved=2, rejected=0)
+    assert qualification.approval_record(a.rater) == qualification.ApprovalRecord(approved=2, rejected=0)
 
 
-def test_per_task_review(staff, done_study):
+def test_per_task_review(rc, done_study):
     a = Assignment.objects.get()
     first, second = a.tasks.order_by("position")
-    response = staff.post(f"/studies/s1/work/task/{first.pk}/review/", {"action": "reject", "reason": "too short"}, follow=True)
+    response = rc.post(f"/studies/s1/work/task/{first.pk}/review/", {"action": "reject", "reason": "too short"}, follow=True)
     assert b"at least 4 words" in response.content
-    staff.post(f"/studies/s1/work/task/{first.pk}/review/", {"action": "reject", "reason": REASON})
-    staff.post(f"/studies/s1/work/task/{second.pk}/review/", {"action": "approve"})
+    rc.post(f"/studies/s1/work/task/{first.pk}/review/", {"action": "reject", "reason": REASON})
+    rc.post(f"/studies/s1/work/task/{second.pk}/review/", {"action": "approve"})
     first.refresh_from_db()
     second.refresh_from_db()
     assert (first.status, first.review) == (Task.Status.REJECTED_BY_RESEARCHER, "rejected")
     assert (second.status, second.review) == (Task.Status.ACCEPTED, "approved")
-    assert list(engine.accepted_tasks(done_study)) == [second]
+    assert list(pool.accepted_tasks(done_study)) == [second]
     # The rejected task's item goes to the next rater.
     join(other := Client(), done_study)
     assert next_task(other, done_study).item_id == first.item_id
-    assert staff.post(f"/studies/s1/work/task/{first.pk}/review/", {"action": "dance"}, follow=True).status_code == 200
+    assert rc.post(f"/studies/s1/work/task/{first.pk}/review/", {"action": "dance"}, follow=True).status_code == 200
     assert Task.objects.get(pk=first.pk).status == Task.Status.REJECTED_BY_RESEARCHER
 
 
-def test_foreign_ids_are_404(staff, done_study):
-    make_study(slug="s2")
+def test_foreign_ids_are_404(rc, done_study):
+    live_study(slug="s2")
     a = Assignment.objects.get()
-    assert staff.get(f"/studies/s2/work/{a.pk}/").status_code == 404
-    assert staff.post(f"/studies/s2/work/{a.pk}/review/", {"action": "approve"}).status_code == 404
-    assert staff.post("/studies/s1/work/task/999999/review/", {"action": "approve"}).status_code == 404
+    assert rc.get(f"/studies/s2/work/{a.pk}/").status_code == 404
+    assert rc.post(f"/studies/s2/work/{a.pk}/review/", {"action": "approve"}).status_code == 404
+    assert rc.post("/studies/s1/work/task/999999/review/", {"action": "approve"}).status_code == 404
 
 
 def test_admin_pages_for_raters_and_their_work(done_study):
-    admin = researcher("admin")
+    admin = factories.researcher("admin")
     admin.is_superuser = True
     admin.save()
     c = Client()

@@ -8,7 +8,7 @@ import pytest
 from django.core.management import CommandError, call_command
 
 from backend.raters.models import Assignment, Task
-from backend.results import service
+from backend.results import computing, service
 from backend.results.aggregation import analyse
 from backend.results.aggregation.io import from_snapshot, verify_snapshot
 from backend.results.demo import build_demo_study
@@ -28,17 +28,22 @@ H2,A5,W2,Submitted,44,,,m2,a woman jumps,S2S,she sits,TM2T,a woman jumps up,GT,s
 """
 
 
-@pytest.fixture
-def staff(django_user_model):
-    return django_user_model.objects.create_user("researcher", password="pw-123456", is_staff=True)
-
-
 @pytest.fixture(autouse=True)
 def _fast(settings):
     settings.RESULTS_BOOTSTRAP = 200
 
 
-def test_seed_and_export_study(tmp_path, staff):
+def test_seed_results_demo_runs_twice(researcher):
+    for _ in range(2):  # the second run replaces the first study (its tasks used to protect its items)
+        call_command("seed_results_demo", "--slug", "again", "--items", "4", "--owner", "researcher", stdout=StringIO())
+    from backend.studies.models import Study
+
+    study = Study.objects.get(slug="again")
+    assert Study.objects.filter(slug="again").count() == 1
+    assert Task.objects.filter(assignment__study=study).count() == Task.objects.count()
+
+
+def test_seed_and_export_study(tmp_path, researcher):
     call_command("seed_results_demo", "--slug", "seeded", "--items", "8", "--owner", "researcher", stdout=StringIO())
     out = StringIO()
     call_command("export_study", "seeded", "--out", str(tmp_path / "x"), stdout=out)
@@ -54,16 +59,16 @@ def test_seed_and_export_study(tmp_path, staff):
         call_command("export_study", "missing", "--out", str(tmp_path / "y"))
 
 
-def test_snapshot_hash_and_reanalysis_match_the_page(staff):
-    study = build_demo_study(staff, slug="snap", n_items=12, seed=11)
-    snap = json.loads(json.dumps(snapshot(study, service.analysis_params(study))))
+def test_snapshot_hash_and_reanalysis_match_the_page(researcher):
+    study = build_demo_study(researcher, slug="snap", n_items=12, seed=11)
+    snap = json.loads(json.dumps(snapshot(study, computing.analysis_params(study))))
     assert verify_snapshot(snap)
     assert all(not k.startswith("prolific") for a in snap["content"]["assignments"] for k in [a["rater"]])
     data, labels = from_snapshot(snap)
     result, sd = service.get_results(study, inline=True)
     assert labels == result.payload["labels"]
     np.testing.assert_array_equal(np.sort(data.rankings, axis=0), np.sort(sd.data.rankings, axis=0))
-    re = analyse(data, labels=labels, n_boot=200, seed=service.analysis_params(study)["seed"])
+    re = analyse(data, labels=labels, n_boot=200, seed=computing.analysis_params(study)["seed"])
     for a, b in zip(re["summary"], result.payload["summary"]):
         assert a["mean_rank"] == pytest.approx(b["mean_rank"])
         assert a["theta"] == pytest.approx(b["theta"], abs=1e-9)
@@ -77,7 +82,7 @@ def _write(tmp_path, text, name="batch.csv"):
     return str(p)
 
 
-def test_import_mturk_batch_creates_a_study_to_reanalyse(tmp_path, staff, client):
+def test_import_mturk_batch_creates_a_study_to_reanalyse(tmp_path, researcher, client):
     path = _write(tmp_path, BATCH)
     out = StringIO()
     call_command("import_mturk_batch", path, "--study", "legacy", "--create-study", "--owner", "researcher", stdout=out)
@@ -99,14 +104,14 @@ def test_import_mturk_batch_creates_a_study_to_reanalyse(tmp_path, staff, client
     assert "imported 0 rankings" in out2.getvalue() and "5 already imported" in out2.getvalue()
     assert Task.objects.filter(assignment__study=study).count() == 5
     # And the results page works on it, with the partial list and the rejection counted.
-    client.force_login(staff)
+    client.force_login(researcher)
     html = client.get("/results/legacy/").content.decode()
     assert "<strong>4</strong> accepted rankings" in html and "1 rejected by researcher" in html
     assert "1 of 4 rankings are partial lists" in html
 
 
-def test_import_refuses_a_bad_file_and_writes_nothing(tmp_path, staff):
-    Study.objects.create(slug="legacy2", title="x", owner=staff)
+def test_import_refuses_a_bad_file_and_writes_nothing(tmp_path, researcher):
+    Study.objects.create(slug="legacy2", title="x", owner=researcher)
     bad = BATCH.replace('"2,1,3"', '"2,2,3"').replace("H2,A5,W2,Submitted", "H2,A5,W2,Pending")
     err = StringIO()
     with pytest.raises(CommandError, match="2 problem"):
@@ -125,17 +130,17 @@ def test_import_refuses_a_bad_file_and_writes_nothing(tmp_path, staff):
         call_command("import_mturk_batch", _write(tmp_path, BATCH), "--study", "nope")
 
 
-def test_import_no_create_requires_existing_items(tmp_path, staff):
-    Study.objects.create(slug="legacy3", title="x", owner=staff)
+def test_import_no_create_requires_existing_items(tmp_path, researcher):
+    Study.objects.create(slug="legacy3", title="x", owner=researcher)
     err = StringIO()
     with pytest.raises(CommandError):
         call_command("import_mturk_batch", _write(tmp_path, BATCH), "--study", "legacy3", "--no-create", stderr=err)
     assert "item 'm1' is not in study legacy3" in err.getvalue()
 
 
-def test_web_queue_task_reports_progress_and_stores_the_result(staff):
-    study = build_demo_study(staff, slug="task", n_items=10, seed=2)
-    sd = service.load(study)
+def test_web_queue_task_reports_progress_and_stores_the_result(researcher):
+    study = build_demo_study(researcher, slug="task", n_items=10, seed=2)
+    sd = computing.load(study)
     calls = []
     with mock.patch.object(aggregate_study, "update_state", side_effect=lambda **kw: calls.append(kw)):
         out = aggregate_study.apply(args=[study.pk, sd.fingerprint]).get()
@@ -158,9 +163,9 @@ def test_task_is_registered_with_the_backend_celery_app():
     assert "backend.results.aggregate_study" in app.tasks
 
 
-def test_task_for_data_that_changed_replaces_the_stale_row(staff):
-    study = build_demo_study(staff, slug="stale", n_items=6, seed=4)
-    old = service.load(study)
+def test_task_for_data_that_changed_replaces_the_stale_row(researcher):
+    study = build_demo_study(researcher, slug="stale", n_items=6, seed=4)
+    old = computing.load(study)
     stale = AggregateResult.objects.create(study=study, fingerprint=old.fingerprint, status="queued")
     Task.objects.filter(assignment__study=study, status="accepted").first().delete()
     with mock.patch.object(aggregate_study, "update_state"):

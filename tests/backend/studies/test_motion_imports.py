@@ -236,7 +236,7 @@ def test_kit_features_become_kit_joints(rc, cap):
 
 
 def test_import_now_for_scripts(cap):
-    from backend.studies.imports import ImportProblems, import_now
+    from backend.studies.imports.applying import ImportProblems, import_now
 
     counts = import_now(cap, "000021.npy", npy_bytes(fk_joints(10)))
     assert counts["items"] == 1 and Item.objects.count() == 1

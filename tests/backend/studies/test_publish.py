@@ -1,9 +1,8 @@
-"""Publishing and closing: precise refusals that change nothing, and the rater engine's launch hook."""
-import sys
-
+"""Publishing and closing: precise refusals that change nothing, and the raters' launch checks."""
 import pytest
 from django.urls import reverse
 
+from backend.raters import launch
 from backend.studies import publishing
 from backend.studies.models import Candidate, Item, System
 
@@ -25,7 +24,7 @@ def fill(study, n_items=2, n_cands=None, gt=True):
 
 
 def publish(rc, study):
-    r = rc.post(reverse("studies:publish", args=[study.slug]), follow=True)
+    r = rc.post(reverse("rating:publish", args=[study.slug]), follow=True)
     study.refresh_from_db()
     return [str(m) for m in r.context["messages"]]
 
@@ -43,7 +42,7 @@ def test_publish_a_complete_study_then_close_it(rc, make_study):
     assert "Closed" in next(str(m) for m in r.context["messages"])
     # Neither can happen twice.
     assert publishing.close(study) == ["only a live study can be closed; this one is closed"]
-    assert publishing.publish(study) == ["the study is closed; only draft or ready studies can be published"]
+    assert launch.publish(study) == ["the study is closed; only draft or ready studies can be published"]
 
 
 def test_no_items(rc, make_study):
@@ -101,14 +100,6 @@ def test_prolific_codes_are_required(rc, make_study):
                                   "failed attention check, no consent.")]
 
 
-def test_engine_missing_is_reported(rc, make_study, monkeypatch):
-    study = make_study(slug="noeng", candidates_per_item=2)
-    fill(study)
-    monkeypatch.setitem(sys.modules, "backend.raters.engine", None)  # import now fails with ImportError
-    assert publish(rc, study) == ["Not published: " + publishing.ENGINE_MISSING + "."]
-    assert study.status == "draft"
-
-
 def test_detail_page_shows_links_problems_and_seams(rc, make_study):
     study = make_study(slug="show", title="Show me", invite_token="abc123", candidates_per_item=3)
     fill(study, n_items=1, n_cands=2)
@@ -116,7 +107,7 @@ def test_detail_page_shows_links_problems_and_seams(rc, make_study):
     assert "http://testserver/r/show/?invite=abc123" in html
     assert "1 item(s) have fewer than 3 candidates: i0 (2)" in html
     assert 'href="/r/show/?preview=1"' in html and 'href="/results/show/"' in html
-    assert "Generation on the model workers is not available yet" in html
+    assert 'id="generation"' in html and "Generate candidates" in html  # no broker here: the card says why
     assert "caption 0.1 about walking" in html and "sys1" in html
     study.provider = "prolific"
     study.save()

@@ -2,9 +2,11 @@
 import pytest
 from django.urls import reverse
 
+from tests.backend import factories
+
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
-PAGES = ["studies:detail", "studies:edit", "studies:import", "studies:progress"]
+PAGES = ["studies:detail", "studies:edit", "studies:import", "rating:progress"]
 
 
 @pytest.fixture
@@ -22,7 +24,8 @@ def test_anonymous_is_sent_to_login(client, study):
 def test_login_page_renders_and_logs_a_researcher_in(client, researcher):
     r = client.get("/accounts/login/?next=/studies/")
     assert r.status_code == 200 and b"Researcher log-in" in r.content
-    r = client.post("/accounts/login/", {"username": "ada", "password": "pw-researcher-1", "next": "/studies/"})
+    r = client.post("/accounts/login/", {"username": factories.RESEARCHER, "password": factories.RESEARCHER_PASSWORD,
+                                         "next": "/studies/"})
     assert r.status_code == 302 and r["Location"] == "/studies/"
     assert client.get("/studies/").status_code == 200
 
@@ -31,14 +34,14 @@ def test_non_staff_gets_403(client, django_user_model, study):
     client.force_login(django_user_model.objects.create_user("rater", password="x"))
     for url in [reverse("studies:list"), reverse("studies:create")] + [reverse(p, args=["walks"]) for p in PAGES]:
         assert client.get(url).status_code == 403, url
-    for action in ["studies:publish", "studies:close", "studies:import_confirm"]:
+    for action in ["rating:publish", "studies:close", "studies:import_confirm"]:
         assert client.post(reverse(action, args=["walks"])).status_code == 403, action
     study.refresh_from_db()
     assert study.status == "draft"
 
 
 def test_progress_json_refuses_with_json(client, django_user_model, study):
-    url = reverse("studies:progress_json", args=["walks"])
+    url = reverse("rating:progress_json", args=["walks"])
     r = client.get(url)
     assert r.status_code == 401 and r.json() == {"error": "login required"}
     client.force_login(django_user_model.objects.create_user("rater", password="x"))
@@ -54,7 +57,7 @@ def test_inactive_staff_is_refused(client, django_user_model, study):
 
 
 def test_actions_need_post(rc, study):
-    assert rc.get(reverse("studies:publish", args=["walks"])).status_code == 405
+    assert rc.get(reverse("rating:publish", args=["walks"])).status_code == 405
     assert rc.get(reverse("studies:close", args=["walks"])).status_code == 405
 
 
@@ -63,7 +66,7 @@ def test_publish_needs_csrf(client, researcher, study):
 
     c = Client(enforce_csrf_checks=True)
     c.force_login(researcher)
-    assert c.post(reverse("studies:publish", args=["walks"])).status_code == 403
+    assert c.post(reverse("rating:publish", args=["walks"])).status_code == 403
     study.refresh_from_db()
     assert study.status == "draft"
 

@@ -6,7 +6,7 @@ import pytest
 from django.core.files.base import ContentFile
 from django.urls import reverse
 
-from backend.studies import clip_views
+from backend.studies import clip_views, player_markup
 from backend.studies.models import MotionClip
 from worker.motion import clip_format
 from worker.render.synthetic import walking_figure
@@ -56,10 +56,11 @@ def test_encoded_once_then_read_from_media_storage(client, media):
 
 def test_urls_reveal_only_the_uid(client):
     clip = make_clip(walking_figure("humanml3d", 5))
-    attrs = clip_views.player_attrs(clip, label=3)
-    text = " ".join(attrs.values())
+    attrs = player_markup.player_attrs(clip, label=3)
+    text = " ".join(attrs.values()) + player_markup.motion_player(clip, label=3)
     assert "secret" not in text and "systemA" not in text and str(clip.uid) in text
-    assert attrs["data-fallback-video"] == f"/clips/{clip.uid}.mp4" and attrs["data-label"] == "3"
+    assert attrs["data-clip-url"] == f"/clips/{clip.uid}.mclip" and attrs["data-label"] == "3"
+    assert "data-fallback-video" not in attrs  # only once a preview has been rendered
     page = client.get(reverse("clips:view", args=[clip.uid])).content.decode()
     assert 'class="motion-player"' in page and "secret" not in page and "frontend/rater.js" in page
 
@@ -113,7 +114,10 @@ def test_video_byte_ranges(client, media):
     assert client.get(url)["Accept-Ranges"] == "bytes"
 
 
-def test_requesting_a_render_needs_staff(client):
+def test_requesting_a_render_needs_staff(client, django_user_model):
     clip = make_clip(walking_figure("humanml3d", 5))
     r = client.post(reverse("clips:preview-render", args=[clip.uid]))
-    assert r.status_code == 302 and "/login" in r["Location"]
+    assert r.status_code == 401 and r.json() == {"error": "login required"}
+    # A researcher whose studies do not show the clip is told there is no such clip (access: docs/security.md).
+    client.force_login(django_user_model.objects.create_user("other", password="x", is_staff=True))
+    assert client.post(reverse("clips:preview-render", args=[clip.uid])).status_code == 404

@@ -24,18 +24,21 @@ SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[Healt
 @SETTINGS
 @given(seed=st.integers(0, 2 ** 31), frames=st.integers(2, 120))
 def test_roundtrip_humanml3d(seed, frames):
+    # the continuous (qfix) variant round-trips exactly; the official default turns the wrong way for the
+    # frame where the root quaternion changes sign (tests/unit/motion/test_motion_features_root_sign.py)
     j = random_clip(seed, frames)
-    f = joints_to_features(j)
+    f = joints_to_features(j, qfix=True)
     assert f.shape == (frames - 1, 263) and f.dtype == np.float32
     back = features_to_joints(f)
     np.testing.assert_allclose(back, canonicalise(j), atol=1e-4)
+    np.testing.assert_array_equal(joints_to_features(j)[:, 1:], f[:, 1:])
 
 
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2 ** 31), frames=st.integers(2, 60))
 def test_roundtrip_kit(seed, frames):
     j = random_clip(seed, frames, skeleton=KIT)
-    f = joints_to_features(j, KIT)
+    f = joints_to_features(j, KIT, qfix=True)
     assert f.shape == (frames - 1, 251)
     np.testing.assert_allclose(features_to_joints(f, KIT), canonicalise(j, KIT), atol=1e-4)
     # KIT features (and units="data" joints) are in millimetres, like the official ones
@@ -103,8 +106,10 @@ def test_known_rotation_velocity():
     # a body turning left (about +Y) at 1 rad/s: feature 0 is minus the half-angle per frame (the root
     # rotation is the one that turns the body back to +Z), away from the ends where the smoothing bites
     j = random_clip(5, 300, max_angle=0.0, turn=1.0)
-    f = joints_to_features(j)
+    f = joints_to_features(j, qfix=True)
     np.testing.assert_allclose(f[100:200, 0], -0.5 / 20, atol=1e-4)
+    official = joints_to_features(j)[100:200, 0]  # 300 frames at 1 rad/s pass 180°: one frame turns back
+    assert (np.abs(official - f[100:200, 0]) > 1e-6).sum() == 1
 
 
 def test_heading_is_rotation_invariant():

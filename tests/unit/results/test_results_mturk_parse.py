@@ -46,7 +46,7 @@ def test_row_level_errors_say_what_is_wrong():
     errs = res.errors
     assert len(res.rows) == 1 and res.rows[0].assignment_id == "A8"
     assert errs[0].startswith("row 1 (AssignmentId A1)") and "lists 1 twice" in errs[0]
-    assert "refers to position 9 but only 3 candidates" in errs[1]
+    assert "refers to position 9, but positions run 1–3 for the 3 candidates shown (1-based: row 3" in errs[1]
     assert "AssignmentStatus 'Maybe'" in errs[2]
     assert "WorkTimeInSeconds 'abc'" in errs[3]
     assert "AcceptTime 'yesterday'" in errs[4]

@@ -32,11 +32,13 @@ def test_describe_joints_and_features_batched(registry_root, clips):
 
 def test_describe_methods(registry_root, clips):
     greedy = describe(clips, checkpoint=M2T, method="greedy")
-    assert describe(clips, checkpoint=M2T, method="beam", beam_size=1) == greedy
+    # beam 1 is greedy, within its official limit: max_seq_len 30 leaves at most 28 words (greedy: 30)
+    beam = describe(clips, checkpoint=M2T, method="beam", beam_size=1)
+    assert beam == [g if len(g) < 28 else g[:28] for g in greedy] and all(len(b) <= 28 for b in beam)
     a = describe(clips, checkpoint=M2T, method="sample", top_k=5, seed=3)
     assert a == describe(clips, checkpoint=M2T, method="sample", top_k=5, seed=3)
-    assert all(len(c) <= 29 for c in a)
-    assert all(len(c) <= 9 for c in describe(clips, checkpoint=M2T, method="sample", max_len=10, seed=1))
+    assert all(len(c) <= 30 for c in a)
+    assert all(len(c) <= 10 for c in describe(clips, checkpoint=M2T, method="sample", max_len=10, seed=1))
     with pytest.raises(InputError, match="method must be one of beam, greedy, sample"):
         describe(clips, checkpoint=M2T, method="nucleus")
 

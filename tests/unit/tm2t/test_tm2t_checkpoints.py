@@ -173,12 +173,71 @@ class Payload:
         return (print, ("executed",))
 
 
-def test_pickled_objects_are_refused_not_run(tmp_path, capsys):
-    folder = _saved_m2t(tmp_path)
-    torch.save({"m2t_transformer": Payload()}, folder / "model" / "finest.tar")
-    with pytest.raises(CheckpointError, match="weights_only=True"):
+class OpensAFile:
+    def __reduce__(self):
+        return (open, ("/etc/hostname",))
+
+
+def pickletools_ops(data):
+    import pickletools
+
+    return [op.name for op, _, _ in pickletools.genops(data)]
+
+
+def _refusal(folder):
+    with pytest.raises(CheckpointError) as info:
         checkpoints.load(folder)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("payload, asks_for", [(Payload(), "builtins.print"), (OpensAFile(), "io.open")])
+def test_pickled_objects_are_refused_naming_the_global_not_run(tmp_path, capsys, payload, asks_for):
+    folder = _saved_m2t(tmp_path)
+    torch.save({"m2t_transformer": payload}, folder / "model" / "finest.tar")
+    msg = _refusal(folder)
+    assert f"asks for {asks_for}" in msg and str(folder / "model" / "finest.tar") in msg
+    # torch's advice to retry with weights_only=False (which would run the payload) is never passed on
+    assert "weights_only=False" not in msg and "likely succeed" not in msg and "\x1b" not in msg
     assert "executed" not in capsys.readouterr().out
+
+
+def test_hand_written_pickle_asking_for_builtins_open(tmp_path):
+    """A torch zip whose data.pkl asks for builtins.open by name (protocol-2 GLOBAL opcode)."""
+    import zipfile
+
+    folder = _saved_m2t(tmp_path)
+    tar = folder / "model" / "finest.tar"
+    with zipfile.ZipFile(tar) as z:
+        names = z.namelist()
+        prefix = names[0].split("/")[0]
+        members = {n: z.read(n) for n in names}
+    members[f"{prefix}/data.pkl"] = b"\x80\x02cbuiltins\nopen\nX\r\x00\x00\x00/etc/hostname\x85R."
+    assert pickletools_ops(members[f"{prefix}/data.pkl"])[:2] == ["PROTO", "GLOBAL"]
+    with zipfile.ZipFile(tar, "w") as z:
+        for n, data in members.items():
+            z.writestr(n, data)
+    msg = _refusal(folder)
+    assert "asks for builtins.open" in msg and "weights_only=False" not in msg
+
+
+def test_corrupt_and_truncated_files_are_named(tmp_path):
+    folder = _saved_m2t(tmp_path)
+    tar = folder / "model" / "finest.tar"
+    good = tar.read_bytes()
+    tar.write_bytes(b"\x80\x02garbage" * 10)
+    msg = _refusal(folder)
+    assert str(tar) in msg and "not a torch checkpoint or is corrupted" in msg and "weights_only" not in msg
+    tar.write_bytes(good[: len(good) // 2])
+    msg = _refusal(folder)
+    assert str(tar) in msg and "weights_only" not in msg and "\x1b" not in msg
+
+
+def test_colour_codes_and_retry_advice_are_stripped_from_any_message():
+    exc = RuntimeError("Weights only load failed. \x1b[1mdo those steps only if you trust the source\x1b[0m\n"
+                       "Re-running `torch.load` with `weights_only` set to `False` will likely succeed\n"
+                       "\x1b[31msomething odd\x1b[0m")
+    msg = checkpoints.load_error_message("x.tar", exc)
+    assert "\x1b" not in msg and "likely succeed" not in msg and "something odd" in msg
 
 
 def test_missing_files_and_bad_opt(tmp_path):
@@ -232,7 +291,7 @@ def test_read_opt_types(tmp_path):
 
 def test_registry_discovers_by_name(registry_root):
     entries = registry.discover()
-    assert {n: e.kind for n, e in entries.items()} == {
+    assert {n: e.kind for n, e in entries.items() if not n.startswith("demo/")} == {
         "t2m/M2T_tiny": "motion2text", "t2m/T2M_tiny": "text2motion", "t2m/VQ_tiny": "tokenizer"}
     assert registry.find("t2m/M2T_tiny").path == registry_root / "t2m" / "M2T_tiny"
     assert registry.find("M2T_tiny").name == "t2m/M2T_tiny"  # last part, unique
@@ -259,10 +318,9 @@ def test_registry_ambiguous_and_empty(tmp_path, tiny_root, monkeypatch):
     with pytest.raises(CheckpointError, match="ambiguous"):
         registry.find("M2T_tiny", root=tmp_path)
     assert registry.find("kit/M2T_tiny", root=tmp_path).path == tmp_path / "kit" / "M2T_tiny"
-    monkeypatch.setenv("MOTIONEVAL_CHECKPOINTS", str(tmp_path / "none"))
-    assert registry.discover() == {}
+    assert registry.discover(tmp_path / "none") == {}
     with pytest.raises(CheckpointError, match="available: none"):
-        registry.find("anything")
+        registry.find("anything", root=tmp_path / "none")
 
 
 def test_registry_default_root(monkeypatch):

@@ -70,60 +70,79 @@ def test_hand_built_greedy_and_beam_tokens():
     assert decoding.beam_search(m, _Rows(1), 1, sos=SOS, eos=EOS, beam_size=1, max_len=30) == greedy
 
 
-def test_beam_without_eos_answers_beam_zero_at_max_len():
-    # eos is never likely: both beams run to max_len, the official loop falls through to beam 0
+def test_beam_at_max_len_picks_best_length_normalised_beam_not_beam_zero():
+    # sos → a 0.55 / b 0.45; b → eos 0.7; a → a 0.8. At max_len 8 beam 0 is [b eos eos …] (summed log-prob
+    # -1.156, length 3 → -1.156/3^0.7 = -0.536) and beam 1 is [a a a a a a a] (-1.937, length 8 → -0.452):
+    # the official translator answers beam 1 after the loop, cut by its caller to ids[1:-1] (six a's).
+    m = Bigram(_table({SOS: {A: 0.55, B: 0.45, C: 0.0, EOS: 0.0, SOS: 0.0, PAD: 0.0},
+                       A: {A: 0.8, EOS: 0.0, SOS: 0.0},
+                       B: {EOS: 0.7, B: 0.3, A: 0.0, C: 0.0, SOS: 0.0, PAD: 0.0},
+                       EOS: {EOS: 1.0}}))
+    out = decoding.beam_search(m, _Rows(1), 1, sos=SOS, eos=EOS, beam_size=2, max_len=8)
+    assert out == [[A] * 6]
+    ref = official_translate(lambda seq: F.softmax(m.logp[seq], -1), 2, 8, SOS, EOS, PAD)
+    assert out == [ref[1:-1]]
+
+
+def test_beam_without_any_eos_gives_max_len_minus_two_words():
     m = Bigram(_table({SOS: {A: 0.6, B: 0.4, EOS: 0.0}, A: {A: 0.7, B: 0.3, EOS: 0.0},
                        B: {B: 0.9, A: 0.1, EOS: 0.0}}))
     out = decoding.beam_search(m, _Rows(1), 1, sos=SOS, eos=EOS, beam_size=2, max_len=6)
-    assert out == [[B, B, B, B, B]]  # 0.4·0.9⁴ = 0.262 > 0.6·0.7⁴ = 0.144; five tokens after sos
+    assert out == [[B, B, B, B]]  # 0.4·0.9⁴ > 0.6·0.7⁴; the caller's [1:-1] drops the sixth position
+    with pytest.raises(ValueError, match="max_len"):
+        decoding.beam_search(m, _Rows(1), 1, sos=SOS, eos=EOS, max_len=1)
 
 
 def official_translate(probs_fn, beam_size, max_seq_len, sos, eos, pad, alpha=0.7):
-    """networks/translator.py, literally (batch 1, full prefix re-decoded, softmax probabilities)."""
-    init_seq = torch.tensor([[sos]])
-    blank = torch.full((beam_size, max_seq_len), pad, dtype=torch.long)
-    blank[:, 0] = sos
+    """Oracle: TM2T's ``Translator.translate_sentence`` step by step (batch 1, the whole prefix re-decoded,
+    softmax probabilities, log of the top-k). The answer is chosen after the loop, whether it ended because
+    every beam holds an eos or because max_seq_len was reached; it returns ids[:length] (sos … eos)."""
+    gen_seq = torch.full((beam_size, max_seq_len), pad, dtype=torch.long)
+    gen_seq[:, 0] = sos
     len_map = torch.arange(1, max_seq_len + 1, dtype=torch.long).unsqueeze(0)
-    out = probs_fn(init_seq)
-    best_k_probs, best_k_idx = out[:, -1, :].topk(beam_size)
-    scores = torch.log(best_k_probs).view(beam_size)
-    gen_seq = blank.clone()
-    gen_seq[:, 1] = best_k_idx[0]
-    ans_idx = 0
+    first_probs, first_idx = probs_fn(torch.tensor([[sos]]))[:, -1, :].topk(beam_size)
+    scores = torch.log(first_probs).view(beam_size)
+    gen_seq[:, 1] = first_idx[0]
+    seq_lens = torch.full((beam_size,), max_seq_len)
     for step in range(2, max_seq_len):
-        dec_output = probs_fn(gen_seq[:, :step])
-        best_k2_probs, best_k2_idx = dec_output[:, -1, :].topk(beam_size)
-        scores = torch.log(best_k2_probs).view(beam_size, -1) + scores.view(beam_size, 1)
-        scores, best_k_idx_in_k2 = scores.view(-1).topk(beam_size)
-        best_k_r_idxs, best_k_c_idxs = best_k_idx_in_k2 // beam_size, best_k_idx_in_k2 % beam_size
-        best_k_idx = best_k2_idx[best_k_r_idxs, best_k_c_idxs]
-        gen_seq[:, :step] = gen_seq[best_k_r_idxs, :step]
-        gen_seq[:, step] = best_k_idx
+        probs, idx = probs_fn(gen_seq[:, :step])[:, -1, :].topk(beam_size)
+        cand = (torch.log(probs).view(beam_size, -1) + scores.view(beam_size, 1)).view(-1)
+        scores, flat = cand.topk(beam_size)
+        src, col = flat // beam_size, flat % beam_size
+        gen_seq[:, :step] = gen_seq[src, :step]
+        gen_seq[:, step] = idx[src, col]
         eos_locs = gen_seq == eos
         seq_lens, _ = len_map.masked_fill(~eos_locs, max_seq_len).min(1)
         if (eos_locs.sum(1) > 0).sum(0).item() == beam_size:
-            _, ans_idx = scores.div(seq_lens.float() ** alpha).max(0)
-            ans_idx = ans_idx.item()
             break
-    return gen_seq[ans_idx][: seq_lens[ans_idx]].tolist()
+    ans = scores.div(seq_lens.float() ** alpha).max(0)[1].item()
+    return gen_seq[ans][: seq_lens[ans]].tolist()
 
 
-def _strip(ids, eos):
-    ids = ids[1:]
-    return ids[: ids.index(eos)] if eos in ids else ids
+def official_sample_greedy(logits_fn, sos, eos, max_steps=30):
+    """Oracle: TM2T's ``TransformerV2.sample(..., sample=False)`` (the greedy m2t evaluation, max_steps 30):
+    re-decode the prefix, stop when the argmax is eos, else append it; the caller keeps ids[1:]."""
+    seq = torch.tensor([[sos]])
+    for _ in range(max_steps):
+        ix = F.softmax(logits_fn(seq)[:, -1, :], -1).topk(1, dim=-1)[1]
+        if ix[0] == eos:
+            break
+        seq = torch.cat((seq, ix), dim=1)
+    return seq[0].tolist()[1:]
 
 
 @pytest.mark.parametrize("seed", range(12))
 def test_beam_search_matches_official_translator_on_random_bigrams(seed):
     g = torch.Generator().manual_seed(seed)
     probs = torch.softmax(torch.randn(6, 6, generator=g) * 2, -1)
-    probs[:, EOS] *= 0.5 + seed / 6  # vary how soon sequences end
+    probs[:, EOS] *= 0.1 + seed / 6  # vary how soon sequences end (low seeds often reach max_len)
     probs /= probs.sum(-1, keepdim=True)
     m = Bigram(probs.tolist())
     for k in (1, 2, 3):
-        ref = official_translate(lambda seq: F.softmax(m.logp[seq], -1), k, 12, SOS, EOS, PAD)
-        ours = decoding.beam_search(m, _Rows(1), 1, sos=SOS, eos=EOS, beam_size=k, max_len=12)
-        assert ours == [_strip(ref, EOS)]
+        for max_len in (5, 12):
+            ref = official_translate(lambda seq: F.softmax(m.logp[seq], -1), k, max_len, SOS, EOS, PAD)
+            ours = decoding.beam_search(m, _Rows(1), 1, sos=SOS, eos=EOS, beam_size=k, max_len=max_len)
+            assert ours == [ref[1:-1]]
 
 
 def _tiny_m2t(eos_scale=6.0):
@@ -141,22 +160,36 @@ def _tiny_m2t(eos_scale=6.0):
 TOKENS = [[1, 2, 3], [4, 5, 6, 7, 8, 9], [3], [10, 11], [12, 13, 14, 15, 0, 1, 2], [5, 5]]
 
 
-def test_m2t_beam_matches_official_translator_with_full_prefix_decoding():
-    m = _tiny_m2t()
+def _full_prefix_logits(m, src):
+    from worker.tm2t.motion2text import pad_mask, subsequent_mask
+
+    def logits_fn(seq):
+        memory = m.encoder(src, pad_mask(src, m.cfg.src_pad)).repeat(seq.shape[0], 1, 1)
+        return m.trg_word_prj(m.decoder(seq, subsequent_mask(seq), memory, pad_mask(src, m.cfg.src_pad)))
+    return logits_fn
+
+
+@pytest.mark.parametrize("eos_scale", [6.0, 4.0, 3.0, 2.0])
+def test_m2t_decoding_matches_official_functions_step_by_step(eos_scale):
+    """Beam 2 / max_seq_len 30 (translate_sentence) and greedy / max_steps 30 (sample) on a checkpoint whose
+    eos row is boosted, so decoding ends at varied steps, some clips at the length limit."""
+    m = _tiny_m2t(eos_scale)
+    ends = set()
     for t in TOKENS:
-        src = decoding.motion_source([t], m.cfg.n_codes, "cpu")
-        state = m.start(src, cached=False)
-
-        def probs_fn(seq, src=src):
-            from worker.tm2t.motion2text import pad_mask, subsequent_mask
-            memory = m.encoder(src, pad_mask(src, m.cfg.src_pad)).repeat(seq.shape[0], 1, 1)
-            out = m.decoder(seq, subsequent_mask(seq), memory, pad_mask(src, m.cfg.src_pad))
-            return F.softmax(m.trg_word_prj(out), -1)
-
+        logits_fn = _full_prefix_logits(m, decoding.motion_source([t], m.cfg.n_codes, "cpu"))
         with torch.no_grad():
-            ref = official_translate(probs_fn, 2, 30, 0, 1, m.cfg.trg_pad)
-        del state
-        assert decoding.captions(m, [t]) == [_strip(ref, 1)]
+            ref_beam = official_translate(lambda seq, f=logits_fn: F.softmax(f(seq), -1), 2, 30, 0, 1, m.cfg.trg_pad)
+            ref_greedy = official_sample_greedy(logits_fn, 0, 1, max_steps=30)
+        assert decoding.captions(m, [t]) == [ref_beam[1:-1]]
+        assert decoding.captions(m, [t], method="greedy") == [ref_greedy]
+        ends.update((len(ref_beam), len(ref_greedy)))
+    assert len(ends) > 1  # decoding ends at different steps
+
+
+def test_m2t_limits_are_28_beam_words_and_30_greedy_words():
+    m = _tiny_m2t(0.0)  # eos never likely: every caption runs to the limit
+    assert {len(c) for c in decoding.captions(m, TOKENS)} == {28}
+    assert {len(c) for c in decoding.captions(m, TOKENS, method="greedy")} == {30}
 
 
 def test_m2t_beam_one_equals_greedy():

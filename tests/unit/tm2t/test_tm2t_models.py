@@ -1,5 +1,5 @@
 """The paper-sized models have the official parameter counts, state_dict keys and shapes
-(../shared/notes/tm2t_reference.md §3–5), and the small pieces behave as the official code."""
+(docs/tm2t-reference.md §3–5), and the small pieces behave as the official code."""
 import math
 
 import pytest

@@ -9,6 +9,9 @@ the left") or as a gerund ("before turning to the left"); ``{pos}`` is the subje
 
 Each caption also gets a template key -- the connective and the verb-phrase templates, without the
 subject, the numbers and the sides -- from which the corpus counts its distinct caption templates.
+
+Longer than the project's ~400 lines on purpose: the grammar's templates are data, one block per primitive,
+kept next to the rules that choose among them.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Pictures of MotionEval-Synth clips: film strips of stick figures with their captions
-(``python -m worker.motion.synth.report`` renders the README's)."""
+(``python -m worker.motion.synth.report`` renders the one in docs/synth.md)."""
 from __future__ import annotations
 
 import textwrap

@@ -9,6 +9,9 @@ spin) are footstep plans: every foot lands on a planned footprint and stays exac
 again (it may roll onto its toe first); the pelvis moves smoothly over the feet and the legs follow by IK.
 Jumps are a crouch, a push-off onto the toes, a ballistic flight and a landing that absorbs. The upper-body
 primitives (wave, raise arms, clap, bow) keep both feet planted where they are.
+
+Longer than the project's ~400 lines on purpose: one sampler and one builder per primitive, side by side,
+so each primitive's parameters and its animation are read together.
 """
 from __future__ import annotations
 

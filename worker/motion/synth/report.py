@@ -1,4 +1,4 @@
-"""``python -m worker.motion.synth.report [--seeds N] [--figure PATH]``: the README's measurements.
+"""``python -m worker.motion.synth.report [--seeds N] [--figure PATH]``: the measurements in docs/synth.md.
 
 Prints the foot skate of every primitive on its own (``N`` clips each, see :mod:`.metrics` for the
 definitions) next to the same measurement on the real HumanML3D clip of the reference folder (when it is

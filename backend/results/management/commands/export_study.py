@@ -1,10 +1,10 @@
-"""python manage.py export_study SLUG --out DIR — the results page's exports, written offline."""
+"""python manage.py export_study SLUG --out DIR [--as USERNAME] — the results page's exports, written offline."""
 from pathlib import Path
 
 from django.core.management.base import BaseCommand, CommandError
 
 from backend.results import exports, figures, service
-from backend.studies.models import Study
+from backend.studies import access
 
 
 class Command(BaseCommand):
@@ -14,11 +14,10 @@ class Command(BaseCommand):
         parser.add_argument("slug")
         parser.add_argument("--out", required=True, help="folder to write into (created if missing)")
         parser.add_argument("--no-figures", action="store_true", help="skip the SVG/PNG figures")
+        access.add_as_argument(parser)
 
     def handle(self, *args, **o):
-        study = Study.objects.filter(slug=o["slug"]).first()
-        if study is None:
-            raise CommandError(f"no study with slug {o['slug']!r}")
+        study = access.command_study(o["slug"], o["as_user"], access.VIEW)
         out = Path(o["out"])
         out.mkdir(parents=True, exist_ok=True)
         result, sd = service.get_results(study, inline=True)

@@ -1,8 +1,10 @@
 """python manage.py seed_results_demo [--slug demo-results] — a finished study with PL-simulated rankings."""
 from django.contrib.auth import get_user_model
-from django.core.management.base import BaseCommand
+from django.core.management.base import BaseCommand, CommandError
 
 from backend.results.demo import build_demo_study
+from backend.studies import access
+from backend.studies.models import Study
 
 
 class Command(BaseCommand):
@@ -13,11 +15,21 @@ class Command(BaseCommand):
         parser.add_argument("--items", type=int, default=20)
         parser.add_argument("--raters-per-item", type=int, default=3)
         parser.add_argument("--seed", type=int, default=7)
-        parser.add_argument("--owner", default="researcher")
+        parser.add_argument("--owner", help="owner of the demo study (default: the --as user, else 'researcher')")
+        access.add_as_argument(parser)
 
     def handle(self, *args, **o):
         User = get_user_model()
-        owner, made = User.objects.get_or_create(username=o["owner"], defaults={"is_staff": True})
+        acting = access.command_user(o["as_user"])
+        name = o["owner"] or (acting.username if acting else "researcher")
+        if acting is not None and name != acting.username and not acting.is_superuser:
+            raise CommandError(f"--as {acting.username} can only seed studies owned by {acting.username}")
+        existing = Study.objects.filter(slug=o["slug"]).select_related("owner").first()
+        if existing is not None and existing.owner.username != name:
+            # Seeding replaces the study of that slug: never someone else's.
+            raise CommandError(f"study {o['slug']!r} belongs to {existing.owner.username}, not {name}: "
+                               "choose another --slug")
+        owner, made = User.objects.get_or_create(username=name, defaults={"is_staff": True})
         if made:
             owner.set_unusable_password()
             owner.save()

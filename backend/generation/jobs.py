@@ -1,0 +1,282 @@
+"""Starting, retrying and reporting generation jobs (the backend side of docs/generation.md).
+
+A job's inputs are split into batches of BATCH_SIZE, one ``worker.generate`` / ``worker.describe`` message
+each, linked to ``generation.store_batch`` (success) and ``generation.batch_failed`` (failure) on the ``web``
+queue, so the worker never touches the database. Study batches carry item pks and are rebuilt from the items
+when (re)sent; study-less (demo) batches keep their inputs in the batch row.
+"""
+from __future__ import annotations
+
+import io
+import os
+
+from celery.result import AsyncResult
+from django.db import transaction
+from django.utils import timezone
+
+from backend import workers
+from backend.celery import app
+from backend.generation.models import GenerationBatch, GenerationJob
+from backend.generation.systems import TASK_FOR
+from backend.studies.models import Candidate, Item, Study, System
+from worker.motion.io import load_joints
+from worker.motion.wire import encode_joints
+
+BATCH_SIZE = int(os.environ.get("MOTIONEVAL_GENERATION_BATCH", "32"))
+UNAVAILABLE = "generation service unavailable"
+STALL_SECONDS = 15
+
+
+class GenerationRefused(ValueError):
+    """The request cannot be started; the message says why (nothing was queued)."""
+
+
+class ServiceUnavailable(RuntimeError):
+    """Redis (the generation service's broker) cannot be reached; the message says so and why."""
+
+
+def _unavailable(exc) -> ServiceUnavailable:
+    return ServiceUnavailable(f"{UNAVAILABLE}: the task queue cannot be reached ({exc}); nothing was lost, "
+                              f"try again when it is back")
+
+
+def check_service():
+    """Raise ServiceUnavailable unless the broker answers (quickly: pages must not hang on a dead Redis)."""
+    try:
+        with app.connection_for_write() as conn:
+            conn.ensure_connection(max_retries=1, interval_start=0, interval_step=0, timeout=2)
+    except Exception as exc:  # kombu and redis raise many kinds; the message says which
+        raise _unavailable(exc) from exc
+
+
+# --- starting --------------------------------------------------------------------------------------------
+
+def eligible_items(study: Study):
+    """Regular items a model can fill: with a motion (caption ranking) or a description (motion ranking)."""
+    items = Item.objects.filter(study=study, check_kind="").select_related("motion").order_by("id")
+    return items.exclude(motion=None) if study.kind == Study.Kind.CAPTION_RANKING else items.exclude(text="")
+
+
+def missing_items(study: Study, system: System | None) -> list[Item]:
+    """Regular items without this system's candidate and not already in an active job of it (a system not
+    created yet lacks them all)."""
+    if system is None:
+        return list(eligible_items(study))
+    have = set(Candidate.objects.filter(item__study=study, system=system).values_list("item_id", flat=True))
+    busy = set()
+    for ids in GenerationBatch.objects.filter(job__study=study, job__system=system,
+                                              job__state__in=GenerationJob.ACTIVE).values_list("request_ids",
+                                                                                              flat=True):
+        busy.update(int(i) for i in ids)
+    return [i for i in eligible_items(study) if i.pk not in have and i.pk not in busy]
+
+
+def start_for_study(study: Study, system: System, user=None) -> GenerationJob | None:
+    """Queue one system's generation over the study's items that lack its candidate; None when none lack it."""
+    if system.kind != System.Kind.BUILTIN or system.generator not in TASK_FOR:
+        raise GenerationRefused(f"{system} is not a built-in model system")
+    want = System.Generator.MOTION2TEXT if study.kind == Study.Kind.CAPTION_RANKING else System.Generator.TEXT2MOTION
+    if system.generator != want:
+        raise GenerationRefused(f"{system} generates {system.get_generator_display()}; this study needs "
+                                f"{System.Generator(want).label}")
+    if study.status not in (Study.Status.DRAFT, Study.Status.READY, Study.Status.GENERATING):
+        raise GenerationRefused(f"the study is {study.get_status_display().lower()}: candidates can only be "
+                                f"generated before it goes live")
+    check_service()
+    items = missing_items(study, system)
+    if not items:
+        return None
+    params = dict(system.decoding)
+    if system.generator == System.Generator.TEXT2MOTION or params.get("method") == "sample":
+        params.setdefault("seed", int(study.seed) % 2 ** 31)
+    with transaction.atomic():
+        job = GenerationJob.objects.create(requested_by=user, study=study, system=system,
+                                           task_name=TASK_FOR[system.generator], checkpoint=system.checkpoint,
+                                           params=params, total=len(items))
+        for k in range(0, len(items), BATCH_SIZE):
+            GenerationBatch.objects.create(job=job, index=k // BATCH_SIZE,
+                                           request_ids=[str(i.pk) for i in items[k:k + BATCH_SIZE]])
+        Study.objects.filter(pk=study.pk, status__in=[Study.Status.DRAFT, Study.Status.READY]).update(
+            status=Study.Status.GENERATING)
+    send_batches(job, job.batches.all())
+    return job
+
+
+def start_request(task_name: str, checkpoint: str, inputs: list, params: dict | None = None,
+                  user=None) -> GenerationJob:
+    """A study-less job (the visitor demo): ``inputs`` are texts (worker.generate) or clip objects
+    (worker.describe, docs/generation.md); results land in ``job.outputs``."""
+    if task_name not in TASK_FOR.values():
+        raise GenerationRefused(f"unknown generation task {task_name!r}")
+    if not inputs:
+        raise GenerationRefused("nothing to generate: no inputs")
+    check_service()
+    with transaction.atomic():
+        job = GenerationJob.objects.create(requested_by=user if user and user.is_authenticated else None,
+                                           task_name=task_name, checkpoint=checkpoint, params=params or {},
+                                           total=len(inputs))
+        for k in range(0, len(inputs), BATCH_SIZE):
+            chunk = inputs[k:k + BATCH_SIZE]
+            GenerationBatch.objects.create(job=job, index=k // BATCH_SIZE,
+                                           request_ids=[str(k + j) for j in range(len(chunk))],
+                                           payload={"inputs": chunk})
+    send_batches(job, job.batches.all())
+    return job
+
+
+def clip_input(clip, request_id: str = "0") -> dict:
+    """A stored MotionClip as a worker.describe input, inline (workers need not share the media folder)."""
+    with clip.joints.open("rb") as f:
+        joints, _ = load_joints(io.BytesIO(f.read()), name=clip.source or str(clip.uid))
+    return {"request_id": str(request_id), "joints": encode_joints(joints)}
+
+
+def _outputs(job: GenerationJob) -> list | None:
+    """Study-less jobs' results with the URLs a page plays them from."""
+    if job.study_id is not None:
+        return None
+    out = []
+    for o in job.outputs:
+        o = dict(o)
+        if "clips" in o:
+            o["clips"] = [{"uid": u, "mclip": f"/clips/{u}.mclip", "view": f"/clips/{u}/view",
+                           "preview": f"/clips/{u}/preview", "video": f"/clips/{u}.mp4"} for u in o["clips"]]
+        out.append(o)
+    return out
+
+
+def batch_kwargs(job: GenerationJob, batch: GenerationBatch) -> dict:
+    kwargs = {"checkpoint": job.checkpoint, **job.params}
+    if job.study_id is None:
+        inputs = batch.payload["inputs"]
+    else:
+        items = Item.objects.select_related("motion").in_bulk([int(i) for i in batch.request_ids])
+        inputs = [items[int(i)] for i in batch.request_ids if int(i) in items]
+        inputs = ([clip_input(i.motion, i.pk) for i in inputs] if job.task_name == "worker.describe"
+                  else [i.text for i in inputs])
+        if job.task_name == "worker.generate":
+            kwargs["request_ids"] = [rid for rid in batch.request_ids if int(rid) in items]
+    if job.task_name == "worker.describe":
+        kwargs["clips"] = [dict(c, request_id=rid) for rid, c in zip(batch.request_ids, inputs)] \
+            if job.study_id is None else inputs
+    else:
+        kwargs["texts"] = inputs
+        kwargs.setdefault("request_ids", batch.request_ids)
+    return kwargs
+
+
+def send_batches(job: GenerationJob, batches):
+    """Send each batch as one message; a broker failure marks the unsent batches failed (retry resends)."""
+    for batch in batches:
+        try:
+            result = workers.send(job.task_name, kwargs=batch_kwargs(job, batch), queue="models",
+                                  link=app.signature("generation.store_batch", kwargs={"batch_id": batch.pk},
+                                                     queue="web"),
+                                  link_error=app.signature("generation.batch_failed",
+                                                           kwargs={"batch_id": batch.pk}, queue="web"))
+        except workers.QueueUnavailable as exc:
+            GenerationBatch.objects.filter(pk=batch.pk).update(state=GenerationBatch.State.FAILED,
+                                                               error=f"{UNAVAILABLE}: {exc}")
+            continue
+        GenerationBatch.objects.filter(pk=batch.pk).update(task_id=result.id, state=GenerationBatch.State.QUEUED,
+                                                           error="", sent_at=timezone.now(),
+                                                           attempts=batch.attempts + 1)
+    finish_if_done(job.pk)
+
+
+def retry(job: GenerationJob) -> int:
+    """Resend the job's failed batches; returns how many were resent."""
+    check_service()
+    failed = list(job.batches.filter(state=GenerationBatch.State.FAILED))
+    if not failed:
+        return 0
+    with transaction.atomic():
+        GenerationJob.objects.filter(pk=job.pk).update(state=GenerationJob.State.QUEUED, error="", finished_at=None)
+        if job.study_id:
+            Study.objects.filter(pk=job.study_id, status__in=[Study.Status.DRAFT, Study.Status.READY]).update(
+                status=Study.Status.GENERATING)
+    send_batches(job, failed)
+    return len(failed)
+
+
+# --- finishing -------------------------------------------------------------------------------------------
+
+def finish_if_done(job_id: int):
+    """When no batch is queued any more: the job is done (or failed, with the batches' reasons), and its study
+    leaves ``generating`` once none of its jobs runs (ready when nothing stops publishing, else draft)."""
+    from backend.studies import publishing
+
+    with transaction.atomic():
+        job = GenerationJob.objects.select_for_update().get(pk=job_id)
+        batches = list(job.batches.all())
+        if any(b.state == GenerationBatch.State.QUEUED for b in batches):
+            return
+        failed = [b for b in batches if b.state == GenerationBatch.State.FAILED]
+        job.state = GenerationJob.State.FAILED if failed else GenerationJob.State.DONE
+        job.error = "; ".join(sorted({b.error for b in failed}))[:4000]
+        job.finished_at = timezone.now()
+        job.save(update_fields=["state", "error", "finished_at"])
+        if job.study_id and not GenerationJob.objects.filter(study_id=job.study_id,
+                                                             state__in=GenerationJob.ACTIVE).exists():
+            study = Study.objects.select_for_update().get(pk=job.study_id)
+            if study.status == Study.Status.GENERATING:
+                study.status = Study.Status.READY  # structure_problems checks only draft or ready studies
+                study.status = Study.Status.READY if not publishing.structure_problems(study) else Study.Status.DRAFT
+                study.save(update_fields=["status"])
+
+
+# --- reporting -------------------------------------------------------------------------------------------
+
+def _live(batch: GenerationBatch) -> tuple[str, int]:
+    """(Celery state, items done) of a queued batch, from the result backend."""
+    if not batch.task_id:
+        return "PENDING", 0
+    res = AsyncResult(batch.task_id, app=app)
+    state, info = res.state, res.info
+    done = int(info.get("done", 0)) if state == "PROGRESS" and isinstance(info, dict) else 0
+    return state, done
+
+
+def status(job: GenerationJob) -> dict:
+    """The job endpoint's answer. Reads only the database when the broker is away (``service`` says so)."""
+    batches = list(job.batches.all())
+    service = {"available": True, "message": ""}
+    in_flight = 0
+    rows = []
+    started = False
+    for b in batches:
+        row = {"index": b.index, "state": b.state, "size": len(b.request_ids), "done": 0, "error": b.error,
+               "worker": b.worker, "attempts": b.attempts}
+        if b.state == GenerationBatch.State.STORED:
+            row["done"] = row["size"]
+        elif b.state == GenerationBatch.State.QUEUED and service["available"]:
+            try:
+                celery_state, done = _live(b)
+            except Exception as exc:  # noqa: BLE001 - an unreachable Redis: report, do not fail the page
+                service = {"available": False, "message": str(_unavailable(exc))}
+            else:
+                row["celery_state"], row["done"] = celery_state, done
+                started |= celery_state in ("STARTED", "PROGRESS", "RETRY")
+                in_flight += done
+        rows.append(row)
+    if started and job.state == GenerationJob.State.QUEUED:
+        GenerationJob.objects.filter(pk=job.pk, state=GenerationJob.State.QUEUED).update(
+            state=GenerationJob.State.RUNNING, started_at=job.started_at or timezone.now())
+        job.refresh_from_db()
+    warning = ""
+    if job.is_active and service["available"] and not started:
+        waited = (timezone.now() - job.created_at).total_seconds()
+        if waited > STALL_SECONDS and not workers.models_workers():
+            warning = f"No model worker is running, so the job is waiting: {workers.START_HINT}."
+    end = job.finished_at or timezone.now()
+    return {
+        "job": str(job.uid), "state": job.state, "task": job.task_name, "checkpoint": job.checkpoint,
+        "study": job.study.slug if job.study_id else None, "system": job.system.name if job.system_id else None,
+        "total": job.total, "stored": job.stored, "done": min(job.total, job.stored + in_flight),
+        "failed_items": len(job.item_errors), "item_errors": job.item_errors[:50], "error": job.error,
+        "warning": warning, "batches": rows, "outputs": _outputs(job),
+        "created_at": job.created_at.isoformat(), "started_at": job.started_at and job.started_at.isoformat(),
+        "finished_at": job.finished_at and job.finished_at.isoformat(),
+        "elapsed_s": round((end - job.created_at).total_seconds(), 2), "model_seconds": round(job.model_seconds, 3),
+        "can_retry": job.state == GenerationJob.State.FAILED, "service": service,
+    }

@@ -1,0 +1,148 @@
+"""Storing a batch's result: candidates (and motion clips) for study jobs, outputs for demo jobs.
+
+Runs on the ``web`` queue (generation.store_batch). Idempotent: the batch row is locked for the whole store
+and a batch already stored is left alone, and Candidate(item, system) is unique, so a result delivered twice
+(acks_late redelivery, a batch re-run after a lost worker) is stored once.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import logging
+
+import numpy as np
+from django.core.files.base import ContentFile
+from django.db import transaction
+from django.db.models import F
+from django.utils import timezone
+
+from backend.generation.models import GenerationBatch, GenerationJob
+from backend.studies.models import Candidate, Item, MotionClip
+from worker.motion.io import MotionFormatError, validate_joints
+from worker.motion.skeleton import get_skeleton
+from worker.motion.wire import WireError, decode_joints
+
+log = logging.getLogger(__name__)
+
+
+def _store_clip(joints: np.ndarray, source: str, saved: list) -> MotionClip:
+    """Save validated joints (metres) as a new clip; the file name is the clip's opaque uid."""
+    skeleton = get_skeleton(joints.shape[1])
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(joints, dtype=np.float32), allow_pickle=False)
+    data = buf.getvalue()
+    kit = skeleton.name == "kit"
+    clip = MotionClip(skeleton=MotionClip.Skeleton.KIT if kit else MotionClip.Skeleton.HUMANML3D,
+                      fps=float(skeleton.fps), n_frames=int(joints.shape[0]), n_joints=int(joints.shape[1]),
+                      source=source[:300], sha256=hashlib.sha256(data).hexdigest())
+    clip.joints.save(f"{clip.uid.hex}.npy", ContentFile(data), save=False)
+    saved.append(clip.joints)
+    clip.save()
+    return clip
+
+
+def _label(job: GenerationJob, items: dict, rid: str) -> str:
+    item = items.get(int(rid)) if job.study_id and rid.isdigit() else None
+    return item.external_id if item else f"input {rid}"
+
+
+def store(batch_id: int, result: dict) -> dict:
+    """Store one batch's result. Returns {"stored", "errors", "clips"}: new clips get previews queued after."""
+    saved: list = []
+    new_clips: list[MotionClip] = []
+    try:
+        with transaction.atomic():
+            batch = GenerationBatch.objects.select_for_update(of=("self",)).select_related("job", "job__system").get(pk=batch_id)
+            if batch.state == GenerationBatch.State.STORED:
+                return {"stored": 0, "errors": 0, "clips": [], "duplicate": True}
+            job = GenerationJob.objects.select_for_update().get(pk=batch.job_id)
+            items = Item.objects.in_bulk([int(r) for r in batch.request_ids]) if job.study_id else {}
+            have = set(Candidate.objects.filter(item_id__in=list(items), system=job.system)
+                       .values_list("item_id", flat=True)) if job.study_id else set()
+            errors, outputs, n, new = [], [], 0, []
+            for entry in result.get("items", []):
+                rid = str(entry.get("request_id"))
+                if entry.get("error"):
+                    errors.append({"request_id": rid, "label": _label(job, items, rid), "error": entry["error"]})
+                    continue
+                n += 1
+                if job.task_name == "worker.describe":
+                    caption = str(entry.get("caption") or "").strip()
+                    if job.study_id:
+                        if int(rid) in items and int(rid) not in have:
+                            have.add(int(rid))
+                            new.append(Candidate(item=items[int(rid)], system=job.system, text=caption))
+                    else:
+                        outputs.append({"request_id": rid, "caption": caption,
+                                        "captions": [str(c) for c in entry.get("captions") or [caption]]})
+                    continue
+                try:  # a motion that is not a plausible clip is that item's error, not the batch's
+                    motions = [validate_joints(decode_joints(m, name=f"motion {k}"), name=f"motion {k}")[0]
+                               for k, m in enumerate(entry.get("motions") or [])]
+                    if not motions:
+                        raise WireError("the worker returned no motion")
+                except (WireError, MotionFormatError) as exc:
+                    n -= 1
+                    errors.append({"request_id": rid, "label": _label(job, items, rid), "error": str(exc)})
+                    continue
+                if job.study_id:
+                    item = items.get(int(rid))
+                    if item is None or item.pk in have:
+                        continue
+                    have.add(item.pk)
+                    clip = _store_clip(motions[0], f"{job.system.name}: {item.text[:200]}", saved)
+                    new.append(Candidate(item=item, system=job.system, motion=clip))
+                    new_clips.append(clip)
+                else:
+                    clips = [_store_clip(m, f"demo ({job.checkpoint}): input {rid}", saved) for m in motions]
+                    new_clips += clips
+                    outputs.append({"request_id": rid, "clips": [str(c.uid) for c in clips]})
+            Candidate.objects.bulk_create(new)  # unique (item, system) still guards against any double
+            batch.state, batch.stored_at, batch.error = GenerationBatch.State.STORED, timezone.now(), ""
+            batch.worker = str(result.get("worker", ""))[:200]
+            batch.save(update_fields=["state", "stored_at", "error", "worker"])
+            job.stored = F("stored") + len(batch.request_ids)
+            job.model_seconds = F("model_seconds") + float(result.get("model_seconds") or 0)
+            job.item_errors = job.item_errors + errors
+            job.outputs = job.outputs + outputs
+            if job.started_at is None:
+                job.started_at = timezone.now()
+            if job.state == GenerationJob.State.QUEUED:
+                job.state = GenerationJob.State.RUNNING
+            job.save(update_fields=["stored", "model_seconds", "item_errors", "outputs", "started_at", "state"])
+    except BaseException:
+        for f in saved:
+            f.storage.delete(f.name)
+        raise
+    return {"stored": n, "errors": len(errors), "clips": [c.pk for c in new_clips]}
+
+
+def record_failure(batch_id: int, message: str) -> bool:
+    """Mark a batch failed with its reason, unless a later run stored it. True when marked."""
+    return bool(GenerationBatch.objects.filter(pk=batch_id).exclude(state=GenerationBatch.State.STORED).update(
+        state=GenerationBatch.State.FAILED, error=message[:4000]))
+
+
+def readable_failure(result) -> str:
+    """A worker failure in words: the exception's own message, time limits said plainly."""
+    info = result.info if result is not None else None
+    kind = type(info).__name__ if info is not None else "unknown error"
+    if kind == "TimeLimitExceeded":
+        return "the batch ran past the hard time limit (MOTIONEVAL_TASK_HARD_LIMIT) and was stopped"
+    if kind == "SoftTimeLimitExceeded":
+        return "the batch ran past the soft time limit (MOTIONEVAL_TASK_SOFT_LIMIT) and was stopped"
+    text = str(info).strip() if info is not None else ""
+    return f"{kind}: {text}" if text else kind
+
+
+def queue_previews(clip_pks: list[int]):
+    """Generated clips get their pyrender preview like imported ones (no-WebGL and no-JS raters see the motion);
+    previews.queue_preview records a broker failure on the clip instead of raising."""
+    from django.conf import settings
+
+    from backend.studies import previews
+
+    if not settings.PREVIEWS_ON_IMPORT:
+        return
+    for clip in MotionClip.objects.filter(pk__in=clip_pks):
+        previews.queue_preview(clip)

@@ -1,0 +1,82 @@
+"""One rater's assignment in a study: consent, the task to show now (quiz first when the study asks for
+qualification), the page's "Task 3 of 8", and its end with the provider's completion code."""
+from django.db import IntegrityError, transaction
+
+from backend.raters import clock, providers
+from backend.raters.models import Assignment, Rater, Task
+from backend.raters.pool import PENDING, create_next, expire_due, plan
+from backend.raters.qualification import qualification_step
+from backend.studies.models import Study
+
+
+def start_assignment(study: Study, identity: providers.Identity, consent: bool) -> Assignment:
+    """Record the consent decision; one assignment per rater and study (a second call returns the first)."""
+    rater, _ = Rater.objects.get_or_create(provider=identity.provider, external_id=identity.external_id)
+    now = clock.now()
+    try:
+        with transaction.atomic():
+            assignment = Assignment.objects.create(study=study, rater=rater, external=identity.params,
+                                                   consented_at=now if consent else None)
+    except IntegrityError:
+        return Assignment.objects.get(study=study, rater=rater)
+    if not consent:
+        finish(assignment, Assignment.Status.NO_CONSENT, now)
+    return assignment
+
+
+def finish(assignment: Assignment, status: str, now=None) -> None:
+    assignment.status = status
+    assignment.completed_at = now or clock.now()
+    assignment.completion_code = providers.completion_code(assignment.study, status)
+    assignment.save(update_fields=["status", "completed_at", "completion_code"])
+
+
+def current_task(assignment: Assignment) -> Task | None:
+    """The task this rater should see now (creating it if needed), or None when the assignment is over,
+    in which case its status says why (completed, failed attention, not qualified)."""
+    expire_due(assignment.study_id)
+    with transaction.atomic():
+        # One decision at a time per rater (a double-clicked /next/ waits for the first); the item slot is
+        # locked by pool.claim_slot, so raters of the same study never wait for each other here.
+        assignment = (Assignment.objects.select_for_update(of=("self",)).select_related("rater")
+                      .get(pk=assignment.pk))
+        study = Study.objects.get(pk=assignment.study_id)
+        assignment.study = study
+        if assignment.status != Assignment.Status.ACTIVE or assignment.consented_at is None:
+            return None
+        now = clock.now()
+        pending = assignment.tasks.filter(status=PENDING).order_by("position").first()
+        if pending:
+            return pending
+        if study.requires_qualification:
+            state = qualification_step(assignment, study, now)
+            if isinstance(state, Task):
+                return state
+            if state is False:
+                finish(assignment, Assignment.Status.NOT_QUALIFIED, now)
+                return None
+        task = None
+        if study.status == Study.Status.LIVE:
+            task = create_next(assignment, study, now)
+        if task is None:
+            finish(assignment, Assignment.Status.COMPLETED, now)
+        return task
+
+
+def progress(task: Task) -> dict:
+    """What the page says: "Qualification question 1 of 3" or "Task 3 of 8"."""
+    a = task.assignment
+    if task.purpose == Task.Purpose.QUIZ:
+        quiz = a.tasks.filter(purpose=Task.Purpose.QUIZ)
+        return {"label": "Qualification question", "current": quiz.filter(position__lte=task.position).count(),
+                "total": quiz.count()}
+    work = a.tasks.exclude(purpose=Task.Purpose.QUIZ)
+    total, _ = plan(a)
+    return {"label": "Task", "current": work.filter(position__lte=task.position).count(), "total": total}
+
+
+def serve(task: Task) -> Task:
+    """Record the first time the server shows the task; a reload keeps the first time."""
+    Task.objects.filter(pk=task.pk, first_served_at__isnull=True).update(first_served_at=clock.now())
+    task.refresh_from_db(fields=["first_served_at"])
+    return task

@@ -1,0 +1,146 @@
+"""Submissions: the server-side rules for one POST of a task. All of them are enforced here (the browser
+only helps):
+
+- a ranking is a permutation of exactly the displayed indices, or it is refused and nothing is stored;
+- a submission sooner than study.min_seconds after the task was first served (server clock, reloads do
+  not reset it) is stored as rejected_too_fast, leaves the results, and its item goes back to the pool;
+- a task is counted once however often it is posted; an expired task is not counted;
+- attention checks mark a rater's work; after max_failed_checks failures the assignment ends;
+- with require_full_playback, a submission whose events show a clip not played through is refused.
+"""
+import json
+from dataclasses import dataclass, field
+
+from backend.raters import clock
+from backend.raters.assignments import finish
+from backend.raters.models import Assignment, Task
+from backend.raters.pool import ACCEPTED, PENDING
+from backend.raters.ranking import RankingError, parse_ranking
+from backend.studies.models import Study, System
+from backend.studies.playback_rules import check_full_playback
+
+MAX_EVENTS_BYTES = 64 * 1024
+MAX_EVENT_LOG = 500
+
+
+def clip_keys(study: Study, n: int) -> list[str]:
+    """Keys of the playback events: "main" for the one motion, "0".."N-1" for the motion grid."""
+    return ["main"] if study.kind == Study.Kind.CAPTION_RANKING else [str(k) for k in range(n)]
+
+
+@dataclass
+class Outcome:
+    """What happened to a submission. kind: invalid | playback | duplicate | expired (nothing stored),
+    too_fast | accepted | failed_check | quiz (stored)."""
+
+    kind: str
+    problems: list[str] = field(default_factory=list)
+    message: str = ""
+    seconds: float | None = None
+
+    @property
+    def stored(self) -> bool:
+        return self.kind in {"too_fast", "accepted", "failed_check", "quiz"}
+
+
+def _reject_constant(name):
+    raise ValueError(f"{name} is not allowed")
+
+
+def clean_events(raw: str | None) -> dict:
+    """The client's playback record, size-capped; anything unusable is recorded as such, never fatal."""
+    if not raw:
+        return {"received": False}
+    if len(raw) > 4 * MAX_EVENTS_BYTES:
+        return {"invalid": "too large", "bytes": len(raw)}
+    if "\\u0000" in raw or "\x00" in raw:  # PostgreSQL's jsonb cannot store NUL
+        return {"invalid": "contains NUL", "bytes": len(raw)}
+    try:
+        data = json.loads(raw, parse_constant=_reject_constant)
+    except (ValueError, RecursionError):
+        return {"invalid": "not JSON", "bytes": len(raw)}
+    if not isinstance(data, dict):
+        return {"invalid": "not a JSON object", "bytes": len(raw)}
+    out = {k: data[k] for k in ("touched", "input", "played", "log", "log_dropped") if k in data}
+    if isinstance(out.get("log"), list) and len(out["log"]) > MAX_EVENT_LOG:
+        out["log"], out["log_truncated"] = out["log"][:MAX_EVENT_LOG], True
+    if len(json.dumps(out)) > MAX_EVENTS_BYTES:
+        out.pop("log", None)
+        out["log_truncated"] = True
+        if len(json.dumps(out)) > MAX_EVENTS_BYTES:
+            return {"invalid": "too large", "bytes": len(raw)}
+    return out
+
+
+def _distractor_loses(task: Task, ranked: list[int]) -> bool:
+    cands = {c.pk: c for c in task.item.candidates.select_related("system")}
+    gt = [pk for pk in ranked if cands[pk].system.kind == System.Kind.GROUND_TRUTH]
+    bad = [pk for pk in ranked if cands[pk].system.kind == System.Kind.ATTENTION]
+    return not (gt and bad) or ranked.index(gt[0]) < ranked.index(bad[0])
+
+
+def submit(task: Task, ranking_text: str | None, events_raw: str | None) -> Outcome:
+    """Handle one POST of a task. Only the outcomes with `stored` change anything."""
+    study = task.assignment.study
+    now = clock.now()
+    if task.status == Task.Status.ABANDONED:
+        return Outcome("expired", message="That task had expired and went to another rater; here is a new one.")
+    if task.status != PENDING:
+        return Outcome("duplicate")
+    if task.expires_at and now >= task.expires_at:
+        Task.objects.filter(pk=task.pk, status=PENDING).update(
+            status=Task.Status.ABANDONED, status_reason="Not submitted before the task expired.")
+        return Outcome("expired", message="That task had expired and went to another rater; here is a new one.")
+
+    n = len(task.shown_order)
+    try:
+        ranking = parse_ranking(ranking_text, n)
+    except RankingError as exc:
+        return Outcome("invalid", problems=exc.problems)
+    events = clean_events(events_raw)
+    events["submitted_text"] = (ranking_text or "")[:200]
+    if study.require_full_playback:
+        problems = list(check_full_playback(events, clip_keys(study, n)))
+        if problems:
+            return Outcome("playback", problems=problems)
+
+    seconds = (now - task.first_served_at).total_seconds() if task.first_served_at else 0.0
+    ranked = [task.shown_order[i] for i in ranking]
+    reason, kind, message = "", "accepted", ""
+    status = ACCEPTED
+    if task.purpose == Task.Purpose.QUIZ:
+        kind = "quiz"  # the quiz is untimed; it is scored when its last question is answered
+    elif seconds < study.min_seconds:
+        status, kind = Task.Status.REJECTED_TOO_FAST, "too_fast"
+        reason = f"Submitted {seconds:.0f} s after the task was first shown; the minimum is {study.min_seconds} s."
+        message = (f"Your last ranking came {seconds:.0f} seconds after the task was first shown, sooner than the "
+                   f"{study.min_seconds} seconds every task needs, so it was not counted and that item went to another "
+                   f"rater. Please take your time with this one.")
+    elif task.purpose == Task.Purpose.ATTENTION and not _distractor_loses(task, ranked):
+        status, kind = Task.Status.FAILED_ATTENTION, "failed_check"
+        reason = "A deliberately wrong candidate was ranked above the ground truth."
+
+    updated = Task.objects.filter(pk=task.pk, status=PENDING).update(
+        status=status, status_reason=reason, ranking=ranking, ranked_candidates=ranked, submitted_at=now, events=events)
+    if not updated:  # posted twice at once: the other request counted it
+        return Outcome("duplicate")
+    if kind == "failed_check":
+        message = _after_failed_check(task.assignment, now)
+    return Outcome(kind, message=message, seconds=seconds)
+
+
+def _after_failed_check(assignment: Assignment, now) -> str:
+    study = assignment.study
+    failed = assignment.tasks.filter(purpose=Task.Purpose.ATTENTION, status=Task.Status.FAILED_ATTENTION).count()
+    if study.max_failed_checks and failed >= study.max_failed_checks:
+        # The rater's ratings leave the results and their items go back to the pool.
+        assignment.tasks.filter(purpose=Task.Purpose.RATING, status=ACCEPTED).update(
+            status=Task.Status.FAILED_ATTENTION, status_reason=f"The assignment failed {failed} attention checks.")
+        assignment.tasks.filter(status=PENDING).update(status=Task.Status.ABANDONED, status_reason="Assignment ended.")
+        finish(assignment, Assignment.Status.FAILED_ATTENTION, now)
+        return ""
+    if study.max_failed_checks:
+        left = study.max_failed_checks - failed
+        return (f"Your last answer failed an attention check: a deliberately wrong candidate was ranked above the right one. "
+                f"{left} more failed check{'s' if left != 1 else ''} will end the study.")
+    return "Your last answer failed an attention check: a deliberately wrong candidate was ranked above the right one."

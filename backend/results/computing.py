@@ -1,0 +1,90 @@
+"""Computing a study's results: the analysis parameters, the aggregation with its labels, and storing it
+with its figures in an AggregateResult row. Used inline by the results pages (backend.results.service)
+and by the `web`-queue task (backend.results.tasks).
+
+Settings (Django settings or environment variables of the same name):
+- RESULTS_BOOTSTRAP (default 1000): bootstrap resamples.
+- RESULTS_BOOTSTRAP_SCHEME (default "raters+items").
+"""
+from __future__ import annotations
+
+import logging
+import os
+import time
+
+from django.conf import settings
+from django.utils import timezone
+
+from .aggregation import analyse
+from .figures import render_all
+from .loading import EXCLUDED_STATUSES, StudyData, load_study
+from .models import AggregateResult
+
+log = logging.getLogger(__name__)
+
+
+def setting(name: str, default):
+    value = getattr(settings, name, None)
+    if value is None:
+        value = os.environ.get(name)
+    if value is None:
+        return default
+    return type(default)(value)
+
+
+def analysis_params(study) -> dict:
+    return {"n_boot": setting("RESULTS_BOOTSTRAP", 1000), "scheme": setting("RESULTS_BOOTSTRAP_SCHEME", "raters+items"),
+            "seed": int(study.seed or 0) % (2 ** 32), "level": 0.95, "alpha_test": 0.05}
+
+
+def load(study) -> StudyData:
+    return load_study(study, analysis_params(study))
+
+
+def compute_payload(sd: StudyData, progress=None) -> dict:
+    """The analysis plus the labels the page and exports need (all JSON)."""
+    p = sd.params
+    labels = [s.name for s in sd.systems] or ["(no systems yet)"]
+    payload = analyse(sd.data, labels=labels, n_boot=p["n_boot"], scheme=p["scheme"], seed=p["seed"], level=p["level"],
+                      alpha_test=p["alpha_test"], metrics=sd.metrics, progress=progress)
+    payload["systems_meta"] = [{"id": s.id, "name": s.name, "kind": s.kind, "kind_label": s.get_kind_display()}
+                               for s in sd.systems]
+    payload["items_meta"] = [{"id": it.id, "external_id": it.external_id} for it in sd.items]
+    payload["raters_meta"] = [{"id": r.id, "label": f"{r.provider}:{r.external_id}", "assignment_id": a.id,
+                               "review": a.review, "status": a.status}
+                              for r, a in zip(sd.raters, sd.assignments)]
+    payload["status_counts"] = sd.status_counts
+    payload["excluded"] = [{"status": s, "label": label, "count": sd.status_counts.get(s, 0)} for s, label in EXCLUDED_STATUSES]
+    payload["n_excluded"] = sd.n_excluded
+    payload["n_pending"] = sd.status_counts.get("pending", 0)
+    payload["attention"] = {str(k): v for k, v in sd.attention.items()}
+    payload["per_rater_status"] = {str(k): v for k, v in sd.per_rater_status.items()}
+    payload["params"] = p
+    payload["fingerprint"] = sd.fingerprint
+    payload["task_ids"] = sd.task_ids
+    return payload
+
+
+def run_and_store(result: AggregateResult, sd: StudyData, progress=None) -> AggregateResult:
+    """Compute, render the figures and store them in `result` (status done, or failed with the error)."""
+    t0 = time.perf_counter()
+    result.status = AggregateResult.Status.RUNNING
+    result.save(update_fields=["status"])
+    try:
+        payload = compute_payload(sd, progress=progress)
+        result.figures = render_all(payload)
+        result.payload = payload
+        result.status = AggregateResult.Status.DONE
+        result.error = ""
+    except Exception as exc:  # stored and shown on the page; the traceback goes to the log
+        log.exception("aggregation of %s failed", sd.study.slug)
+        result.status = AggregateResult.Status.FAILED
+        result.error = f"{type(exc).__name__}: {exc}"
+    result.seconds = time.perf_counter() - t0
+    result.finished_at = timezone.now()
+    result.n_rankings = sd.n_accepted
+    result.save()
+    if result.status == AggregateResult.Status.DONE:
+        AggregateResult.objects.filter(study=sd.study).exclude(pk=result.pk).filter(
+            status__in=[AggregateResult.Status.DONE, AggregateResult.Status.FAILED]).delete()
+    return result

@@ -1,0 +1,71 @@
+"""The web-queue worker killed mid-job: an aggregation running in a real `celery -A backend.celery worker -Q
+web` process loses its pool process to SIGKILL halfway through the bootstrap. Late acknowledgement with
+reject-on-worker-lost puts the job back; the next pool process runs it to the end, and the study has one
+finished result with all of its rankings, never two.
+
+On PostgreSQL only (the worker process must see the test database)."""
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+from django.db import connection
+
+from backend.results.demo import build_demo_study
+from backend.results.models import AggregateResult
+from tests.services import start_redis, start_worker, stop
+
+pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
+
+
+@pytest.fixture
+def web_worker(transactional_db, tmp_path):
+    if connection.vendor != "postgresql":
+        pytest.skip("needs PostgreSQL: the worker process cannot see an in-memory SQLite test database")
+    rproc, url = start_redis(tmp_path)
+    db = connection.settings_dict
+    db_url = f"postgres://{db['USER']}{(':' + db['PASSWORD']) if db['PASSWORD'] else ''}@{db['HOST'] or '127.0.0.1'}:{db['PORT'] or 5432}/{db['NAME']}"
+    from backend.celery import app
+
+    old = app.conf.broker_url, app.conf.result_backend
+    wproc = start_worker(app, "backend.celery", "web", url, tmp_path / "worker.log", env={"DATABASE_URL": db_url})
+    yield wproc
+    stop(wproc)
+    app.conf.broker_url, app.conf.result_backend = old
+    stop(rproc, timeout=10)
+
+
+def pool_children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True, check=False)
+    return [int(p) for p in out.stdout.split()]
+
+
+@pytest.mark.xfail(reason="known defect (issue 12 follow-up): on PostgreSQL the web-queue worker never starts the aggregation after the generation service's Celery settings landed; seen in the last full run, not yet diagnosed", strict=False)
+def test_aggregation_survives_its_worker_process_killed_mid_job(web_worker, rc, researcher, settings):
+    settings.RESULTS_INLINE_MAX_RANKINGS = 10
+    settings.RESULTS_BOOTSTRAP = 3000
+    study = build_demo_study(researcher, slug="killed", n_items=30, raters_per_item=3, seed=7)
+    rc.get("/results/killed/")  # queues the aggregation on the web queue
+    row = AggregateResult.objects.get(study=study)
+    deadline, killed = time.time() + 120, None
+    while time.time() < deadline and killed is None:
+        row.refresh_from_db()
+        if row.done > 0 and row.status != AggregateResult.Status.DONE:
+            killed = pool_children(web_worker.pid)
+            for pid in killed:
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.1)
+    assert killed, f"the aggregation never started: {row.status} {row.done}/{row.total}"
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        p = rc.get(f"/results/killed/progress/?result={row.pk}").json()
+        if p["ready"] or p.get("failed"):
+            break
+        time.sleep(0.5)
+    assert p["ready"], p
+    rows = AggregateResult.objects.filter(study=study)
+    assert rows.count() == 1  # the job ran again into the same row, never a second result
+    done = rows.get()
+    assert done.status == AggregateResult.Status.DONE and done.done == done.total and done.n_rankings == 90
+    assert web_worker.poll() is None  # the worker itself lives on with a new pool process

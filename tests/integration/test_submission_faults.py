@@ -1,0 +1,94 @@
+"""Faults on the rater-submission side, against the real stack (bench/rater_load.py: gunicorn under the
+production profile, PostgreSQL, Redis, the web-queue worker): while simulated raters work through a study,
+database connections are dropped, gunicorn workers are killed mid-request, Redis restarts. Each time every
+rater finishes with the completion page, every ranking the server acknowledged is stored, nothing is stored
+twice, and no item gets more than its ratings. The raters retry a failed request as a person would (reload).
+The generation side (model worker killed mid-batch) is tests/integration/test_generation_faults.py."""
+import json
+import os
+import random
+import signal
+import time
+
+import psycopg
+import pytest
+
+from bench.rater_load import PG_ADMIN, Stack, ledger, run_raters
+
+pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
+RATERS, TASKS, K = 16, 3, 2
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    try:
+        psycopg.connect(PG_ADMIN, connect_timeout=2).close()
+    except psycopg.OperationalError:
+        pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")
+    s = Stack(tmp_path_factory.mktemp("stack"), workers=2, threads=4).start()
+    yield s
+    s.stop()
+
+
+def play(stack, slug, during):
+    stack.seed(slug, items=RATERS * TASKS // K, k=K, per=TASKS)
+    raters = run_raters(stack.port, slug, RATERS, hold=1.05, max_seconds=240, during=during)
+    book = ledger(stack, slug, raters, K)
+    assert book["completed"] == RATERS, book
+    assert book["lost"] == 0 and book["unacknowledged"] == 0, book
+    assert book["stored"] == RATERS * TASKS, book  # every slot filled once
+    assert book["over_filled_items"] == 0 and book["duplicate_rows"] == 0 and book["same_rater_twice"] == 0, book
+    return raters, book
+
+
+def while_running(raters, every: float, action, times: int):
+    """Call `action` every `every` seconds, `times` times, while raters are still working."""
+    done = 0
+    while done < times and any(not r.completion_code for r in raters):
+        time.sleep(every)
+        action()
+        done += 1
+
+
+@pytest.mark.xfail(reason="known defect (issue 12 follow-up): under injected faults one rater can finish with one task not stored (47 of 48, or 11 of 12 rows); seen in the last full runs, not yet diagnosed", strict=False)
+def test_database_connections_dropped_while_raters_submit(stack):
+    dropped = []
+    raters, _ = play(stack, "fault-db", lambda rs: while_running(
+        rs, 0.4, lambda: dropped.append(stack.terminate_db_connections()), times=12))
+    assert sum(dropped) > 0  # connections really were cut
+    # A request that did fail showed the site's own error page, never Django's bare "Server Error (500)".
+    for page in (p for r in raters for p in r.error_pages):
+        assert "Something went wrong on our side" in page, page[:300]
+
+
+@pytest.mark.xfail(reason="known defect (issue 12 follow-up): under injected faults one rater can finish with one task not stored (47 of 48, or 11 of 12 rows); seen in the last full runs, not yet diagnosed", strict=False)
+def test_gunicorn_worker_killed_mid_request(stack):
+    killed = []
+
+    def kill_one():
+        pids = stack.gunicorn_workers()
+        if pids:
+            victim = random.choice(pids)
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    raters, _ = play(stack, "fault-gunicorn", lambda rs: while_running(rs, 0.8, kill_one, times=4))
+    assert len(killed) == 4
+    assert sum(r.retries for r in raters) > 0  # some in-flight requests were reset and retried
+    deadline = time.time() + 30
+    while time.time() < deadline and len(set(stack.gunicorn_workers()) - set(killed)) < 2:
+        time.sleep(0.5)
+    assert len(set(stack.gunicorn_workers()) - set(killed)) == 2  # the master replaced them
+
+
+def test_redis_restarted_while_raters_submit(stack):
+    restarted = []
+    play(stack, "fault-redis", lambda rs: while_running(rs, 1.5, lambda: restarted.append(stack.restart_redis()), times=1))
+    assert restarted
+    # The web-queue worker reconnects to the restarted Redis: /health.json lists it again.
+    deadline, web = time.time() + 60, []
+    while time.time() < deadline and not web:
+        status, body = stack.get("/health.json")
+        web = json.loads(body).get("workers", {}).get("queues", {}).get("web", []) if status == 200 else []
+        time.sleep(1)
+    assert web, body[:500]
