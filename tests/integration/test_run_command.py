@@ -25,7 +25,11 @@ def _get(url: str) -> tuple[int, str]:
 
 def test_run_script_serves_seeded_study(tmp_path, redis_url):
     port = free_port()
-    env = {**os.environ, "MOTIONEVAL_VAR": str(tmp_path), "REDIS_URL": redis_url, "PORT": str(port)}
+    # A Redis database of its own: the suite's session workers share the server and must neither answer for
+    # make run's workers nor take the example study's preview renders.
+    redis_url = redis_url.rsplit("/", 1)[0] + "/7"
+    env = {**os.environ, "MOTIONEVAL_VAR": str(tmp_path), "REDIS_URL": redis_url, "CELERY_RESULT_BACKEND": redis_url,
+           "PORT": str(port)}
     env.pop("DATABASE_URL", None)
     with open(tmp_path / "run.log", "w") as log:
         proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
@@ -55,21 +59,21 @@ def test_run_script_serves_seeded_study(tmp_path, redis_url):
         probe = Celery()
         probe.conf.update({**celery_config.settings("models"), "broker_url": redis_url, "result_backend": redis_url})
         names: set[str] = set()
-        for _ in range(60):
+        deadline = time.monotonic() + 180  # the model worker imports torch first; a loaded CI box takes a while
+        while time.monotonic() < deadline and not {"models", "web"} <= names:
             # Worker names carry the installation (models-motioneval@host), like its keys and exchanges.
             names |= {name.split("@")[0].split("-")[0] for reply in probe.control.ping(timeout=1.0) for name in reply}
-            if {"models", "web"} <= names:
-                break
-        assert {"models", "web"} <= names, output[-3000:]
+        assert {"models", "web"} <= names, (tmp_path / "run.log").read_text()[-6000:]
         # The model worker reports its checkpoints (a broadcast: a task could wait behind the example study's
         # preview renders), and make run registered the built-in systems from that report.
         replies = {}
-        for _ in range(60):
+        for _ in range(120):
             replies = {w: a for r in probe.control.broadcast("motioneval_checkpoints", reply=True, timeout=1.0)
                        for w, a in r.items() if "checkpoints" in a}
             if replies:
                 break
-        assert replies and all(isinstance(a["checkpoints"], list) for a in replies.values()), output[-3000:]
+        assert replies and all(isinstance(a["checkpoints"], list) for a in replies.values()), \
+            (tmp_path / "run.log").read_text()[-6000:]
         for _ in range(120):
             if "Built-in systems:" in (tmp_path / "run.log").read_text():
                 break
