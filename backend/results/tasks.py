@@ -4,8 +4,7 @@ from __future__ import annotations
 import logging
 import time
 
-from celery import shared_task
-
+from backend.celery import app
 from backend.studies.models import Study
 
 from .computing import analysis_params, run_and_store
@@ -15,7 +14,9 @@ from .models import AggregateResult
 log = logging.getLogger(__name__)
 
 
-@shared_task(bind=True, name="backend.results.aggregate_study", acks_late=True)
+# Bound to the backend's app, not shared_task: a shared task sends through whichever app is current, and in a
+# process that also made another Celery app (a probe, a test's model-worker client) that is the wrong broker.
+@app.task(bind=True, name="backend.results.aggregate_study", acks_late=True)
 def aggregate_study(self, study_id: int, fingerprint: str, params: dict | None = None) -> dict:
     """Aggregate a study into its AggregateResult row, reporting PROGRESS {done, total} as the bootstrap
     advances. `params` are the analysis parameters of the page that queued it (so the worker's own

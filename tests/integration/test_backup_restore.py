@@ -25,7 +25,6 @@ def snapshot(stack):
     return rows, media
 
 
-@pytest.mark.xfail(reason="known defect (issue 12 follow-up): under injected faults one rater can finish with one task not stored (47 of 48, or 11 of 12 rows); seen in the last full runs, not yet diagnosed", strict=False)
 def test_backup_and_restore_round_trip(tmp_path):
     try:
         psycopg.connect(PG_ADMIN, connect_timeout=2).close()

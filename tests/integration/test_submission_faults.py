@@ -50,7 +50,6 @@ def while_running(raters, every: float, action, times: int):
         done += 1
 
 
-@pytest.mark.xfail(reason="known defect (issue 12 follow-up): under injected faults one rater can finish with one task not stored (47 of 48, or 11 of 12 rows); seen in the last full runs, not yet diagnosed", strict=False)
 def test_database_connections_dropped_while_raters_submit(stack):
     dropped = []
     raters, _ = play(stack, "fault-db", lambda rs: while_running(
@@ -61,7 +60,6 @@ def test_database_connections_dropped_while_raters_submit(stack):
         assert "Something went wrong on our side" in page, page[:300]
 
 
-@pytest.mark.xfail(reason="known defect (issue 12 follow-up): under injected faults one rater can finish with one task not stored (47 of 48, or 11 of 12 rows); seen in the last full runs, not yet diagnosed", strict=False)
 def test_gunicorn_worker_killed_mid_request(stack):
     killed = []
 

@@ -21,6 +21,7 @@ from worker.motion.dataset import (
 )
 from worker.motion.text import WordVectorizer
 
+from .caption_metrics import reference_string
 from .loop import TrainError
 
 
@@ -64,24 +65,29 @@ class TextTokenSample:
     caption: str
 
 
-def text_token_samples(ds: MotionTextDataset, token_dir, n_codes: int) -> list[TextTokenSample]:
-    """Caption ↔ motion-token pairs of a split (the official TextMotionTokenDataset, one entry per caption):
-    a whole-clip caption takes the clip's token lines, a sub-segment caption their slice (seconds × 5)."""
+def _token_lines(ds: MotionTextDataset, token_dir, n_codes: int):
+    """(sample, its token lines) for each sample of a split: a whole clip's lines, a sub-segment's slice of
+    them (seconds × 5); sub-segments left with no token are skipped."""
     token_dir = Path(token_dir)
     if not token_dir.is_dir():
         raise TrainError(f"{token_dir}: no motion-token folder (run python -m worker.train.tokenize first)")
     cache: dict[str, list[list[int]]] = {}
-    out = []
     for s in ds:
         if s.clip_id not in cache:
             cache[s.clip_id] = read_token_file(token_dir / f"{s.clip_id}.txt", n_codes)
         lines = cache[s.clip_id]
         if s.name != s.clip_id:
             cut = token_slice(s.start, s.end)
-            lines = [line[cut] for line in lines]
-            lines = [line for line in lines if line]
+            lines = [line for line in (line[cut] for line in lines) if line]
             if not lines:
                 continue
+        yield s, lines
+
+
+def text_token_samples(ds: MotionTextDataset, token_dir, n_codes: int) -> list[TextTokenSample]:
+    """Caption ↔ motion-token pairs of a split (the official TextMotionTokenDataset, one entry per caption)."""
+    out = []
+    for s, lines in _token_lines(ds, token_dir, n_codes):
         for cap in s.captions:
             tt = text_tensors(cap.tokens, ds.vectorizer, ds.max_text_len)
             out.append(TextTokenSample(s.name, lines, tt["word_embs"], tt["sent_len"], tt["word_ids"],
@@ -89,6 +95,13 @@ def text_token_samples(ds: MotionTextDataset, token_dir, n_codes: int) -> list[T
     if not out:
         raise TrainError(f"{ds.split_path}: no caption with motion tokens in {token_dir}")
     return out
+
+
+def motion_references(ds: MotionTextDataset, token_dir, n_codes: int) -> list[tuple[list[int], list[str]]]:
+    """One entry per motion of a split: its first tokenisation pass and its captions as reference strings
+    (the words of ``word/POS``, as the caption metrics take them)."""
+    return [(lines[0], [reference_string(c.tokens) for c in s.captions])
+            for s, lines in _token_lines(ds, token_dir, n_codes)]
 
 
 def motion_ids(tokens: list[int], n_codes: int, length: int) -> np.ndarray:

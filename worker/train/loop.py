@@ -228,7 +228,7 @@ class Run:
             if torch.cuda.is_available() and "cuda" in rng:
                 torch.cuda.set_rng_state_all(list(rng["cuda"]))
             self.rng.bit_generator.state = rng["numpy"]
-        self.log(f"resuming {self.out} after epoch {self.start_epoch} (best validation loss {self.best_val:.4f})")
+        self.log(f"resuming {self.out} after epoch {self.start_epoch} (best validation score {self.best_val:.4f})")
 
     # -- the loop
     def epochs(self) -> Iterator[int]:
@@ -284,12 +284,13 @@ class Run:
     def means(self) -> dict[str, float]:
         return {k: self._sums[k] / self._counts[k] for k in self._sums}
 
-    def end_epoch(self, val_loss: float | None = None, **extra) -> dict:
-        """Log the epoch, save finest (when ``val_loss`` is the best so far, or with no validation) and
-        latest. Returns the log record."""
-        best = val_loss is None or val_loss < self.best_val
-        if val_loss is not None and best:
-            self.best_val = float(val_loss)
+    def end_epoch(self, val_loss: float | None = None, *, select: float | None = None, **extra) -> dict:
+        """Log the epoch, save finest (when the selection value -- ``select``, else ``val_loss``; lower is
+        better -- is the best so far, or with no validation) and latest. Returns the log record."""
+        key = val_loss if select is None else select
+        best = key is None or key < self.best_val
+        if key is not None and best:
+            self.best_val = float(key)
         ep = self.epoch + 1
         if best:
             self.save_finest(ep, self.total_it)

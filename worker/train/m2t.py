@@ -4,8 +4,12 @@ Official protocol (TM2T ``train_m2t_transformer``): source = [sos] + motion toke
 (one of the clip's tokenisation passes at random each time it is drawn); target = the caption's word ids
 with sos/eos (22, pad = vocabulary size); teacher-forced cross-entropy ignoring pads; Adam 2e-4, batch 64.
 Augmentation as the official data set: with probability 1/3 the first token is dropped and with 1/3 the
-last (a 4-frame head or tail cut of the motion; ``--no-aug`` turns it off). The finest checkpoint is the
-lowest validation cross-entropy (per word).
+last (a 4-frame head or tail cut of the motion; ``--no-aug`` turns it off).
+
+The finest checkpoint is the epoch with the highest validation BLEU-4 (each validation motion captioned by
+beam search 2, as the evaluation does, against its own captions); ``--select loss`` picks the lowest
+validation cross-entropy instead, as the official trainer. Cross-entropy keeps falling after the captions
+stop improving: on the 1000-clip demo corpus the two picks differ by several epochs.
 """
 from __future__ import annotations
 
@@ -20,7 +24,10 @@ import torch.nn.functional as F
 from worker.tm2t import checkpoints
 from worker.tm2t.motion2text import MotionToText, MotionToTextConfig
 
-from .data import motion_ids, open_split, text_token_samples, vectorizer_for
+from worker.tm2t import decoding
+
+from .caption_metrics import nlg_scores
+from .data import motion_ids, motion_references, open_split, text_token_samples, vectorizer_for
 from .loop import Run, TrainError, add_common_args, add_threads_arg, batches, cli, pick_threads, seed_everything
 
 MAX_MOTION_TOKENS = 55  # incl. sos/eos, as the official data set
@@ -57,6 +64,12 @@ def caption_loss(model: MotionToText, src: torch.Tensor, trg: torch.Tensor) -> t
                            ignore_index=model.cfg.trg_pad)
 
 
+def validation_bleu4(model: MotionToText, motions: list[tuple[list[int], list[str]]], vec) -> float:
+    """Corpus BLEU-4 of beam-2 captions of the validation motions against their own references."""
+    ids = decoding.captions(model, [tokens for tokens, _ in motions], method="beam")
+    return nlg_scores([" ".join(vec.itos(w) for w in row) for row in ids], [refs for _, refs in motions])["Bleu_4"]
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m worker.train.m2t", description=__doc__.split("\n\n")[0])
     add_common_args(ap, epochs=30, batch_size=64)
@@ -67,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-aug", action="store_true", help="no first/last token drop")
     ap.add_argument("--dropout", type=float, help="transformer dropout (default: the preset's, 0.1; the small "
                                                   "demo corpus over-fits with it)")
+    ap.add_argument("--select", choices=("bleu4", "loss"), default="bleu4",
+                    help="what picks finest.tar: validation BLEU-4 (default) or validation cross-entropy")
     return ap
 
 
@@ -80,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     vec = vectorizer_for(args.data, args.glove)
     token_dir = token_dir_for(args, tok)
     train = text_token_samples(open_split(args.data, "train", vectorizer=vec), token_dir, n_codes)
-    val = text_token_samples(open_split(args.data, "val", vectorizer=vec), token_dir, n_codes)
+    val_split = open_split(args.data, "val", vectorizer=vec)
+    val = text_token_samples(val_split, token_dir, n_codes)
+    val_motions = motion_references(val_split, token_dir, n_codes) if args.select == "bleu4" else []
     dataset = tok.dataset
     cfg = (MotionToTextConfig.paper(dataset) if args.preset == "paper"
            else MotionToTextConfig.demo(dataset, n_words=len(vec.words)))
@@ -91,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, dropout=args.dropout)
     model = MotionToText(cfg)
     options = {"preset": args.preset, "model": dataclasses.asdict(cfg), "augment": not args.no_aug, "lr": args.lr,
-               "batch_size": args.batch_size, "seed": args.seed, "tokenizer": tok.path.name}
+               "batch_size": args.batch_size, "seed": args.seed, "tokenizer": tok.path.name,
+               "select": args.select}
 
     def save_finest(ep: int, it: int) -> None:
         checkpoints.save(args.out, model, dataset=dataset, ep=ep, total_it=it,
@@ -110,7 +128,11 @@ def main(argv: list[str] | None = None) -> int:
         model.eval()
         with torch.no_grad():
             val_loss = float(np.mean([float(caption_loss(model, s, t)) for s, t in val_batches]))
-        run.end_epoch(val_loss=val_loss)
+            if args.select == "bleu4":
+                bleu4 = validation_bleu4(model, val_motions, vec)
+                run.end_epoch(val_loss=val_loss, select=-bleu4, val_bleu4=bleu4)
+            else:
+                run.end_epoch(val_loss=val_loss)
     return 0
 
 

@@ -163,6 +163,21 @@ def test_task_is_registered_with_the_backend_celery_app():
     assert "backend.results.aggregate_study" in app.tasks
 
 
+def test_task_sends_through_the_backend_app_while_another_app_is_current():
+    """A process that made another Celery app (a probe, a model-worker client) must still queue aggregations
+    on the backend's broker: a shared_task would follow the current app and send them elsewhere."""
+    from celery import Celery
+
+    from backend.celery import app
+
+    other = Celery("elsewhere")
+    other.set_current()
+    try:
+        assert aggregate_study.app is app
+    finally:
+        app.set_current()
+
+
 def test_task_for_data_that_changed_replaces_the_stale_row(researcher):
     study = build_demo_study(researcher, slug="stale", n_items=6, seed=4)
     old = computing.load(study)

@@ -34,7 +34,6 @@ def web_worker(transactional_db, tmp_path, settings):
     stop(rproc, timeout=10)
 
 
-@pytest.mark.xfail(reason="known defect (issue 12 follow-up): on PostgreSQL the web-queue worker never starts the aggregation after the generation service's Celery settings landed; seen in the last full run, not yet diagnosed", strict=False)
 def test_large_study_aggregates_in_the_web_worker(web_worker, rc, researcher, settings):
     settings.RESULTS_INLINE_MAX_RANKINGS = 10
     settings.RESULTS_BOOTSTRAP = 400

@@ -41,7 +41,6 @@ def pool_children(pid: int) -> list[int]:
     return [int(p) for p in out.stdout.split()]
 
 
-@pytest.mark.xfail(reason="known defect (issue 12 follow-up): on PostgreSQL the web-queue worker never starts the aggregation after the generation service's Celery settings landed; seen in the last full run, not yet diagnosed", strict=False)
 def test_aggregation_survives_its_worker_process_killed_mid_job(web_worker, rc, researcher, settings):
     settings.RESULTS_INLINE_MAX_RANKINGS = 10
     settings.RESULTS_BOOTSTRAP = 3000
