@@ -32,7 +32,7 @@ def test_backup_and_restore_round_trip(tmp_path):
         pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")
     stack = Stack(tmp_path / "stack", workers=1, threads=4, web_worker=False).start()
     try:
-        stack.seed("backup", items=6, k=2, per=3)
+        stack.seed("backup", items=8, k=2, per=3)  # spare slots: every rater gets 3 (docs/platform.md)
         raters = run_raters(stack.port, "backup", 4, hold=1.05, max_seconds=120)
         assert all(r.completion_code for r in raters)
         before = snapshot(stack)

@@ -31,12 +31,15 @@ def stack(tmp_path_factory):
 
 
 def play(stack, slug, during):
-    stack.seed(slug, items=RATERS * TASKS // K, k=K, per=TASKS)
+    # Two items more than the raters need: with exactly as many slots as ratings, the last rater can meet a
+    # pool whose only open slot is on an item they already rated and finish one task short (distinct raters
+    # per item; docs/platform.md), which is allocation, not a fault.
+    stack.seed(slug, items=RATERS * TASKS // K + 2, k=K, per=TASKS)
     raters = run_raters(stack.port, slug, RATERS, hold=1.05, max_seconds=240, during=during)
     book = ledger(stack, slug, raters, K)
     assert book["completed"] == RATERS, book
     assert book["lost"] == 0 and book["unacknowledged"] == 0, book
-    assert book["stored"] == RATERS * TASKS, book  # every slot filled once
+    assert book["stored"] == RATERS * TASKS, book  # every rater's every task stored once
     assert book["over_filled_items"] == 0 and book["duplicate_rows"] == 0 and book["same_rater_twice"] == 0, book
     return raters, book
 

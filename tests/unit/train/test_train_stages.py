@@ -61,6 +61,12 @@ def test_m2t_trains_and_reloads(corpus, tokenizer, tmp_path):
     assert ck.model.cfg.dropout == 0.3  # the demo's setting, kept in opt.txt
     assert ck.opt["tokenizer_name"] == tokenizer.name and ck.model.cfg.n_codes == 256
     assert ck.model.cfg.n_words == len(WordVectorizer(corpus / "glove").words)  # the corpus's own vocabulary
+    # finest.tar is the last epoch that raised the validation BLEU-4 (logged rounded), whatever the loss did.
+    bleu = [r["val_bleu4"] for r in log]
+    assert all(0 <= b <= 1 for b in bleu) and log[0]["best"]
+    assert all(b >= max(bleu[:i], default=0) for i, (b, r) in enumerate(zip(bleu, log)) if r["best"])
+    last_best = max(i for i, r in enumerate(log) if r["best"])
+    assert torch.load(out / "model" / "finest.tar", weights_only=True)["ep"] == last_best + 1
 
 
 def test_t2m_trains_with_cycle_loss_and_reloads(corpus, tokenizer, tmp_path):
