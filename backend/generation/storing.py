@@ -25,8 +25,9 @@ from worker.motion.wire import WireError, decode_joints
 log = logging.getLogger(__name__)
 
 
-def _store_clip(joints: np.ndarray, source: str, saved: list) -> MotionClip:
-    """Save validated joints (metres) as a new clip; the file name is the clip's opaque uid."""
+def _new_clip(joints: np.ndarray, source: str, saved: list) -> MotionClip:
+    """Write validated joints (metres) to media storage as an unsaved clip (the caller bulk-inserts the rows);
+    the file name is the clip's opaque uid."""
     skeleton = get_skeleton(joints.shape[1])
     buf = io.BytesIO()
     np.save(buf, np.ascontiguousarray(joints, dtype=np.float32), allow_pickle=False)
@@ -37,7 +38,6 @@ def _store_clip(joints: np.ndarray, source: str, saved: list) -> MotionClip:
                       source=source[:300], sha256=hashlib.sha256(data).hexdigest())
     clip.joints.save(f"{clip.uid.hex}.npy", ContentFile(data), save=False)
     saved.append(clip.joints)
-    clip.save()
     return clip
 
 
@@ -90,13 +90,15 @@ def store(batch_id: int, result: dict) -> dict:
                     if item is None or item.pk in have:
                         continue
                     have.add(item.pk)
-                    clip = _store_clip(motions[0], f"{job.system.name}: {item.text[:200]}", saved)
+                    clip = _new_clip(motions[0], f"{job.system.name}: {item.text[:200]}", saved)
                     new.append(Candidate(item=item, system=job.system, motion=clip))
                     new_clips.append(clip)
                 else:
-                    clips = [_store_clip(m, f"demo ({job.checkpoint}): input {rid}", saved) for m in motions]
+                    clips = [_new_clip(m, f"demo ({job.checkpoint}): input {rid}", saved) for m in motions]
                     new_clips += clips
                     outputs.append({"request_id": rid, "clips": [str(c.uid) for c in clips]})
+            # One INSERT per table: a row at a time was most of the storing time of a 32-motion batch on SQLite.
+            MotionClip.objects.bulk_create(new_clips)  # sets their pks (RETURNING), which the candidates need
             Candidate.objects.bulk_create(new)  # unique (item, system) still guards against any double
             batch.state, batch.stored_at, batch.error = GenerationBatch.State.STORED, timezone.now(), ""
             batch.worker = str(result.get("worker", ""))[:200]
