@@ -91,7 +91,10 @@ DATABASES = {
 if DATABASES["default"]["ENGINE"].endswith("sqlite3"):
     # Several gunicorn threads and the web worker write at once: wait for the lock instead of failing.
     # IMMEDIATE takes the write lock at BEGIN, so concurrent writers queue instead of failing mid-transaction.
-    DATABASES["default"].setdefault("OPTIONS", {}).update(timeout=20, transaction_mode="IMMEDIATE")
+    # WAL: readers never wait for the writer, and a commit is one append + fsync of the log instead of the
+    # rollback journal's several (synchronous stays FULL: a committed ranking survives a power cut).
+    DATABASES["default"].setdefault("OPTIONS", {}).update(timeout=20, transaction_mode="IMMEDIATE",
+                                                          init_command="PRAGMA journal_mode=WAL;")
     DATABASES["default"]["CONN_MAX_AGE"] = 0
 
 DEFAULT_AUTO_FIELD = "django.db.models.BigAutoField"

@@ -132,6 +132,9 @@ def _system(generator: str, checkpoint: str):
         "kind": System.Kind.BUILTIN, "generator": generator, "checkpoint": checkpoint, "decoding": decoding})[0]
 
 
+LAST_REQUEST = 0.0  # seconds jobs.start_for_study took in the last round trip (checks, rows, sending)
+
+
 def round_trip(study, system) -> tuple[float, float]:
     """(seconds from the request until every candidate is stored, seconds the worker spent in its batches)."""
     from backend.generation import jobs
@@ -139,11 +142,13 @@ def round_trip(study, system) -> tuple[float, float]:
 
     t0 = time.perf_counter()
     job = jobs.start_for_study(study, system)
+    global LAST_REQUEST
+    LAST_REQUEST = time.perf_counter() - t0
     while True:
         state = GenerationJob.objects.filter(pk=job.pk).values_list("state", flat=True)[0]
         if state in ("done", "failed"):
             break
-        time.sleep(0.02)
+        time.sleep(0.005)  # the poll interval bounds what the round trip can resolve
     elapsed = time.perf_counter() - t0
     job.refresh_from_db()
     if job.state != "done" or job.stored != job.total:
@@ -182,7 +187,7 @@ def run(web_app, m2t, t2m, sizes, url, root, procs):
     empties.sort()
     print(f"empty batch, queue → worker → result: median {1000 * empties[10]:.1f} ms "
           f"(best {1000 * empties[0]:.1f} ms, 20 runs; warm-up {time.perf_counter() - t0:.1f} s)")
-    print(f"{'inputs':<10}{'n':>5}{'bare s':>10}{'in worker s':>13}{'round trip s':>14}{'ratio':>8}{'overhead':>10}")
+    print(f"{'inputs':<10}{'n':>5}{'bare s':>10}{'in worker s':>13}{'round trip s':>14}{'ratio':>8}{'overhead':>10}{'request ms':>11}")
     for kind, gen, ckpt, label in cases:
         system = _system(gen, ckpt)
         warm, texts, clips = _study(kind, 2, "warm")
@@ -193,9 +198,11 @@ def run(web_app, m2t, t2m, sizes, url, root, procs):
             runs = []
             for _ in range(3 if n < 300 else 1):
                 study, texts, clips = _study(kind, n, "bench")
-                runs.append((bare(kind, ckpt, texts, clips, int(study.seed)), *round_trip(study, system)))
+                runs.append((bare(kind, ckpt, texts, clips, int(study.seed)), *round_trip(study, system), LAST_REQUEST))
             b, inside, rt = min(r[0] for r in runs), min(r[2] for r in runs), min(r[1] for r in runs)
-            print(f"{label:<10}{n:>5}{b:>10.3f}{inside:>13.3f}{rt:>14.3f}{rt / b:>8.2f}{100 * (rt / b - 1):>9.1f}%")
+            req = min(r[3] for r in runs)
+            print(f"{label:<10}{n:>5}{b:>10.3f}{inside:>13.3f}{rt:>14.3f}{rt / b:>8.2f}{100 * (rt / b - 1):>9.1f}%"
+                  f"{1000 * req:>11.1f}")
     if 300 in sizes:
         one = {}
         for kind, gen, ckpt, label in cases:
