@@ -4,7 +4,16 @@ import re
 import numpy as np
 import pytest
 
-from worker.motion.synth.captions import NUMBERS, SUBJECTS, VERBS, caption, describe, render, times_word
+from worker.motion.synth.captions import (
+    NUMBERS,
+    SUBJECTS,
+    VERBS,
+    caption,
+    describe,
+    render,
+    times_word,
+    zipf_index,
+)
 from worker.motion.synth.clip import sample_plan
 from worker.motion.synth.corpus import text_line
 from worker.motion.synth.segments import sample_style
@@ -68,6 +77,21 @@ def test_paraphrase_variety(captions):
     words = {w for c in captions for w in re.findall(r"[a-z]+", c)}
     assert {"then", "before", "after", "strolls", "walks", "left", "right", "twice"} <= words
     assert {"to their left", "turns left"} & {p for c in captions for p in ("to their left", "turns left") if p in c}
+
+
+def test_zipf_index_follows_one_over_rank():
+    rng = np.random.default_rng(3)
+    n, draws = 5, 50_000
+    counts = np.bincount([zipf_index(rng, n) for _ in range(draws)], minlength=n)
+    expected = (1 / np.arange(1, n + 1)) / (1 / np.arange(1, n + 1)).sum()
+    np.testing.assert_allclose(counts / draws, expected, atol=0.01)
+    assert zipf_index(rng, 1) == 0
+
+
+def test_the_first_subject_is_the_most_common(captions):
+    starts = {s: sum(c.startswith(s + " ") for c in captions) for s, _ in SUBJECTS}
+    assert max(starts, key=starts.get) == SUBJECTS[0][0] == "a person"
+    assert starts["a person"] > 0.2 * len(captions)
 
 
 def test_describe_gives_distinct_captions_and_keys():

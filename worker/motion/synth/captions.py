@@ -77,10 +77,17 @@ def render(template: str, form: str, pos: str) -> str:
 
 
 # --- verb phrases, one function per primitive ------------------------------------------------------------------------------
+def zipf_index(rng, n: int) -> int:
+    """An index in 0..n-1 with probability ∝ 1/(i+1): the first way of saying something is the most common,
+    as in HumanML3D, where most captions start "a person" and "walks" outnumbers "strolls"."""
+    w = 1.0 / np.arange(1, n + 1)
+    return int(rng.choice(n, p=w / w.sum()))
+
+
 def _pick(rng, options):
-    """``options``: list of (key, template) where template may be None (not applicable)."""
+    """``options``: list of (key, template), most common first; a template may be None (not applicable)."""
     options = [o for o in options if o[1] is not None]
-    return options[int(rng.integers(len(options)))]
+    return options[zipf_index(rng, len(options))]
 
 
 def _maybe(rng, p: float, text: str) -> str:
@@ -404,7 +411,7 @@ _SLOT = re.compile(r"\{(F|G)(\d)(p?)\}")
 
 def caption(records: list[dict], rng: np.random.Generator) -> tuple[str, str]:
     """One caption (lower case, no punctuation besides commas and full stops) and its template key."""
-    subject, pron = SUBJECTS[int(rng.integers(len(SUBJECTS)))]
+    subject, pron = SUBJECTS[zipf_index(rng, len(SUBJECTS))]
     pos = POSSESSIVE[pron]
     vps = [VERB_PHRASES[r["kind"]](r, rng) for r in records]
     forms = CONNECT[len(records)]
