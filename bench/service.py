@@ -13,6 +13,9 @@ model worker processes, all with one torch thread each. For captions (motion →
   the same model work measured where it ran, under whatever else the machine was doing meanwhile;
 - round trip: from the researcher's request (jobs.start_for_study) until every candidate is stored, with
   clips encoded, sent, decoded and written (preview renders off: they would compete for the cores); and the ratio round trip / bare;
+- request ms: how long jobs.start_for_study took (checks, job rows, reading and encoding inputs, sending);
+- service ms: round trip minus in worker, i.e. everything but the model work (request, messages, the result's
+  trip, decoding and storing), and that as a share of the model work in the worker;
 - the empty batch: queue → worker → result for a batch of nothing (the fixed cost of a message), in ms;
 - throughput for 300 items with 1 and with 2 model worker processes (each single-threaded).
 """
@@ -187,22 +190,25 @@ def run(web_app, m2t, t2m, sizes, url, root, procs):
     empties.sort()
     print(f"empty batch, queue → worker → result: median {1000 * empties[10]:.1f} ms "
           f"(best {1000 * empties[0]:.1f} ms, 20 runs; warm-up {time.perf_counter() - t0:.1f} s)")
-    print(f"{'inputs':<10}{'n':>5}{'bare s':>10}{'in worker s':>13}{'round trip s':>14}{'ratio':>8}{'overhead':>10}{'request ms':>11}")
+    print(f"{'inputs':<10}{'n':>5}{'bare s':>10}{'in worker s':>13}{'round trip s':>14}{'ratio':>8}{'overhead':>10}{'request ms':>11}"
+          f"{'service ms':>12}{'service':>10}")
     for kind, gen, ckpt, label in cases:
         system = _system(gen, ckpt)
         warm, texts, clips = _study(kind, 2, "warm")
         round_trip(warm, system)  # loads the checkpoint in the worker
         bare(kind, ckpt, texts, clips, 0)
         for n in sizes:
-            # Best of 3 (1 for 300), bare and round trip interleaved: the box is shared, its load moves.
+            # Best of 5 (1 for 300), bare and round trip interleaved: the same model work moves ±10-20 % between
+            # processes on this VM, so single runs say more about the moment than about the service.
             runs = []
-            for _ in range(3 if n < 300 else 1):
+            for _ in range(5 if n < 300 else 1):
                 study, texts, clips = _study(kind, n, "bench")
                 runs.append((bare(kind, ckpt, texts, clips, int(study.seed)), *round_trip(study, system), LAST_REQUEST))
-            b, inside, rt = min(r[0] for r in runs), min(r[2] for r in runs), min(r[1] for r in runs)
-            req = min(r[3] for r in runs)
+            b = min(r[0] for r in runs)
+            _, rt, inside, req = min(runs, key=lambda r: r[1])  # the fastest round trip and its own parts
+            service = rt - inside  # request, messages, result, storing: everything but the model work
             print(f"{label:<10}{n:>5}{b:>10.3f}{inside:>13.3f}{rt:>14.3f}{rt / b:>8.2f}{100 * (rt / b - 1):>9.1f}%"
-                  f"{1000 * req:>11.1f}")
+                  f"{1000 * req:>11.1f}{1000 * service:>12.1f}{100 * service / inside:>9.1f}%")
     if 300 in sizes:
         one = {}
         for kind, gen, ckpt, label in cases:
