@@ -21,10 +21,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from worker.tm2t import checkpoints
+from worker.tm2t import checkpoints, decoding
 from worker.tm2t.motion2text import MotionToText, MotionToTextConfig
-
-from worker.tm2t import decoding
 
 from .caption_metrics import nlg_scores
 from .data import motion_ids, motion_references, open_split, text_token_samples, vectorizer_for
