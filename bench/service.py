@@ -135,18 +135,15 @@ def _system(generator: str, checkpoint: str):
         "kind": System.Kind.BUILTIN, "generator": generator, "checkpoint": checkpoint, "decoding": decoding})[0]
 
 
-LAST_REQUEST = 0.0  # seconds jobs.start_for_study took in the last round trip (checks, rows, sending)
-
-
-def round_trip(study, system) -> tuple[float, float]:
-    """(seconds from the request until every candidate is stored, seconds the worker spent in its batches)."""
+def round_trip(study, system) -> tuple[float, float, float]:
+    """(seconds from the request until every candidate is stored, seconds the worker spent in its batches,
+    seconds jobs.start_for_study took: checks, rows, sending)."""
     from backend.generation import jobs
     from backend.generation.models import GenerationJob
 
     t0 = time.perf_counter()
     job = jobs.start_for_study(study, system)
-    global LAST_REQUEST
-    LAST_REQUEST = time.perf_counter() - t0
+    request = time.perf_counter() - t0
     while True:
         state = GenerationJob.objects.filter(pk=job.pk).values_list("state", flat=True)[0]
         if state in ("done", "failed"):
@@ -156,7 +153,7 @@ def round_trip(study, system) -> tuple[float, float]:
     job.refresh_from_db()
     if job.state != "done" or job.stored != job.total:
         raise SystemExit(f"job failed: {job.error or job.item_errors[:3]}")
-    return elapsed, job.model_seconds
+    return elapsed, job.model_seconds, request
 
 
 def bare(kind: str, checkpoint: str, texts, clips, seed: int) -> float:
@@ -203,7 +200,7 @@ def run(web_app, m2t, t2m, sizes, url, root, procs):
             runs = []
             for _ in range(5 if n < 300 else 1):
                 study, texts, clips = _study(kind, n, "bench")
-                runs.append((bare(kind, ckpt, texts, clips, int(study.seed)), *round_trip(study, system), LAST_REQUEST))
+                runs.append((bare(kind, ckpt, texts, clips, int(study.seed)), *round_trip(study, system)))
             b = min(r[0] for r in runs)
             _, rt, inside, req = min(runs, key=lambda r: r[1])  # the fastest round trip and its own parts
             service = rt - inside  # request, messages, result, storing: everything but the model work

@@ -1,5 +1,6 @@
 """Real services for integration tests: a private redis-server and a real Celery worker process for the
-`models` queue (see tests/services.py)."""
+`models` queue (see tests/services.py), and the PostgreSQL check of the tests that run bench/rater_load.py's
+Stack."""
 import pytest
 
 from tests.services import start_redis, start_worker, stop
@@ -24,3 +25,16 @@ def models_worker(redis_url, tmp_path_factory):
                         ready=lambda a: a.send_task("worker.ping").get(timeout=2) == "pong")
     yield app
     stop(proc)
+
+
+@pytest.fixture(scope="session")
+def postgres_server():
+    """Skip unless the PostgreSQL server that bench/rater_load.py's Stack creates its databases on answers."""
+    import psycopg
+
+    from bench.rater_load import PG_ADMIN
+
+    try:
+        psycopg.connect(PG_ADMIN, connect_timeout=2).close()
+    except psycopg.OperationalError:
+        pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")

@@ -10,7 +10,7 @@ import tarfile
 import psycopg
 import pytest
 
-from bench.rater_load import PG_ADMIN, Stack, run_raters
+from bench.rater_load import Stack, run_raters
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow,
               pytest.mark.skipif(shutil.which("pg_dump") is None, reason="pg_dump (postgresql-client) not installed")]
@@ -25,11 +25,7 @@ def snapshot(stack):
     return rows, media
 
 
-def test_backup_and_restore_round_trip(tmp_path):
-    try:
-        psycopg.connect(PG_ADMIN, connect_timeout=2).close()
-    except psycopg.OperationalError:
-        pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")
+def test_backup_and_restore_round_trip(tmp_path, postgres_server):
     stack = Stack(tmp_path / "stack", workers=1, threads=4, web_worker=False).start()
     try:
         stack.seed("backup", items=8, k=2, per=3)  # spare slots: every rater gets 3 (docs/platform.md)

@@ -5,20 +5,15 @@ sees both queues' workers."""
 import json
 import time
 
-import psycopg
 import pytest
 
-from bench.rater_load import PG_ADMIN, Stack
+from bench.rater_load import Stack
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
-def stack(tmp_path_factory):
-    try:
-        psycopg.connect(PG_ADMIN, connect_timeout=2).close()
-    except psycopg.OperationalError:
-        pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")
+def stack(tmp_path_factory, postgres_server):
     s = Stack(tmp_path_factory.mktemp("prod"), workers=2, threads=2, models_worker=True).start()
     s.seed("prod-smoke", items=4, k=1, per=2)
     yield s

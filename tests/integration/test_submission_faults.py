@@ -10,21 +10,16 @@ import random
 import signal
 import time
 
-import psycopg
 import pytest
 
-from bench.rater_load import PG_ADMIN, Stack, ledger, run_raters
+from bench.rater_load import Stack, ledger, run_raters
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 RATERS, TASKS, K = 16, 3, 2
 
 
 @pytest.fixture(scope="module")
-def stack(tmp_path_factory):
-    try:
-        psycopg.connect(PG_ADMIN, connect_timeout=2).close()
-    except psycopg.OperationalError:
-        pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")
+def stack(tmp_path_factory, postgres_server):
     s = Stack(tmp_path_factory.mktemp("stack"), workers=2, threads=4).start()
     yield s
     s.stop()

@@ -19,22 +19,17 @@ from .helpers import live_study
 ROOT = Path(__file__).resolve().parents[3]
 
 
-@pytest.mark.django_db(transaction=True)
-@pytest.mark.postgres
-def test_simultaneous_requests_fill_each_slot_once():
-    if connection.vendor == "sqlite":
-        pytest.skip("needs PostgreSQL (the PostgreSQL pass of scripts/test.sh runs it)")
-    study = live_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
-    started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
-                   for k in range(10)]
+def at_once(started, body) -> list[Exception]:
+    """Run body(assignment) for each assignment in a thread of its own, all released together by a barrier;
+    returns the exceptions raised (each thread closes its database connection)."""
     barrier = threading.Barrier(len(started))
     errors = []
 
     def work(a):
         try:
             barrier.wait()
-            assignments.current_task(a)
-        except Exception as exc:  # noqa: BLE001 - reported below
+            body(a)
+        except Exception as exc:  # noqa: BLE001 - reported by the caller
             errors.append(exc)
         finally:
             connection.close()
@@ -44,7 +39,18 @@ def test_simultaneous_requests_fill_each_slot_once():
         t.start()
     for t in threads:
         t.join()
-    assert not errors
+    return errors
+
+
+@pytest.mark.django_db(transaction=True)
+@pytest.mark.postgres
+def test_simultaneous_requests_fill_each_slot_once():
+    if connection.vendor == "sqlite":
+        pytest.skip("needs PostgreSQL (the PostgreSQL pass of scripts/test.sh runs it)")
+    study = live_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
+    started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
+                   for k in range(10)]
+    assert not at_once(started, assignments.current_task)
     per_item = {}
     for t in Task.objects.all():
         per_item[t.item_id] = per_item.get(t.item_id, 0) + 1
@@ -64,25 +70,11 @@ def test_whole_assignments_at_once_keep_exactly_k_distinct_raters_and_the_shifts
                        attention_check_rate=0)
     started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{r}"), consent=True)
                for r in range(30)]
-    barrier = threading.Barrier(len(started))
-    errors = []
+    def work_through(a):
+        while (t := assignments.current_task(a)) is not None:
+            Task.objects.filter(pk=t.pk).update(status=Task.Status.ACCEPTED)
 
-    def work(a):
-        try:
-            barrier.wait()
-            while (t := assignments.current_task(a)) is not None:
-                Task.objects.filter(pk=t.pk).update(status=Task.Status.ACCEPTED)
-        except Exception as exc:  # noqa: BLE001 - reported below
-            errors.append(exc)
-        finally:
-            connection.close()
-
-    threads = [threading.Thread(target=work, args=(a,)) for a in started]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert not errors
+    assert not at_once(started, work_through)
     accepted = Task.objects.filter(status=Task.Status.ACCEPTED)
     assert accepted.count() == k * n_items  # 36 slots; 30 raters x 4 wanted 120
     for item_id in set(accepted.values_list("item_id", flat=True)):

@@ -6,32 +6,11 @@ in memory); it is part of the PostgreSQL pass of `make test`."""
 import time
 
 import pytest
-from django.db import connection
 
 from backend.results.demo import build_demo_study
 from backend.results.models import AggregateResult
-from tests.services import start_redis, start_worker, stop
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
-
-
-@pytest.fixture
-def web_worker(transactional_db, tmp_path, settings):
-    if connection.vendor != "postgresql":
-        pytest.skip("needs PostgreSQL: the worker process cannot see an in-memory SQLite test database")
-    rproc, url = start_redis(tmp_path)
-    db = connection.settings_dict
-    db_url = f"postgres://{db['USER']}{(':' + db['PASSWORD']) if db['PASSWORD'] else ''}@{db['HOST'] or '127.0.0.1'}:{db['PORT'] or 5432}/{db['NAME']}"
-    from backend.celery import app
-
-    old = app.conf.broker_url, app.conf.result_backend
-    # RESULTS_BOOTSTRAP deliberately differs: the task must use the page's parameters, not its own settings.
-    wproc = start_worker(app, "backend.celery", "web", url, tmp_path / "worker.log",
-                         env={"DATABASE_URL": db_url, "RESULTS_BOOTSTRAP": "999"})
-    yield app
-    stop(wproc)
-    app.conf.broker_url, app.conf.result_backend = old
-    stop(rproc, timeout=10)
 
 
 def test_large_study_aggregates_in_the_web_worker(web_worker, rc, researcher, settings):

@@ -10,30 +10,11 @@ import subprocess
 import time
 
 import pytest
-from django.db import connection
 
 from backend.results.demo import build_demo_study
 from backend.results.models import AggregateResult
-from tests.services import start_redis, start_worker, stop
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
-
-
-@pytest.fixture
-def web_worker(transactional_db, tmp_path):
-    if connection.vendor != "postgresql":
-        pytest.skip("needs PostgreSQL: the worker process cannot see an in-memory SQLite test database")
-    rproc, url = start_redis(tmp_path)
-    db = connection.settings_dict
-    db_url = f"postgres://{db['USER']}{(':' + db['PASSWORD']) if db['PASSWORD'] else ''}@{db['HOST'] or '127.0.0.1'}:{db['PORT'] or 5432}/{db['NAME']}"
-    from backend.celery import app
-
-    old = app.conf.broker_url, app.conf.result_backend
-    wproc = start_worker(app, "backend.celery", "web", url, tmp_path / "worker.log", env={"DATABASE_URL": db_url})
-    yield wproc
-    stop(wproc)
-    app.conf.broker_url, app.conf.result_backend = old
-    stop(rproc, timeout=10)
 
 
 def pool_children(pid: int) -> list[int]:

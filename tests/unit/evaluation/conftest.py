@@ -1,16 +1,8 @@
 """A tiny MotionEval-Synth corpus (official layout) shared by the evaluation tests, and one thread for torch."""
 import pytest
-import torch
 
+from tests.torch_threads import one_torch_thread  # noqa: F401 -- autouse: one torch thread
 from worker.motion.synth.corpus import write_corpus
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="session")

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.torch_threads import one_torch_thread  # noqa: F401 -- autouse: one torch thread
 from worker.motion.text import write_glove_dir
 from worker.tm2t import checkpoints
 from worker.tm2t.motion2text import MotionToText, MotionToTextConfig
@@ -10,15 +11,6 @@ from worker.tm2t.text2motion import TextToMotion, TextToMotionConfig
 from worker.tm2t.vq import VQConfig, VQTokenizer
 
 WORDS = ["sos", "eos", "unk", "a", "man", "person", "walk", "forward", "turn", "left", "jump", "the", "and"]
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """The tiny models here are all overhead: one thread avoids OpenMP hand-offs on a busy two-core box."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def tiny_vq_config():

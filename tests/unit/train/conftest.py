@@ -3,19 +3,11 @@ import json
 import shutil
 
 import pytest
-import torch
 
+from tests.torch_threads import one_torch_thread  # noqa: F401 -- autouse: one torch thread
 from worker.motion.synth import write_corpus
 
 N_CLIPS = 30
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="session")
