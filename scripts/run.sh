@@ -1,22 +1,47 @@
 #!/usr/bin/env bash
-# Runs the whole platform on the embedded default: SQLite, a local Redis, one model worker,
-# one web-queue worker, gunicorn on http://127.0.0.1:8000 with a seeded example study.
+# Runs the whole platform on the embedded default: SQLite, a local Redis, one worker process per work class
+# (interactive: the demo; batch: study generation; render: previews; web: storing and aggregation) and gunicorn
+# on http://127.0.0.1:8000 with a seeded example study. It serves until Ctrl-C; if any of those processes dies,
+# it stops the rest and exits non-zero, naming the process and its log.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 export REDIS_URL=${REDIS_URL:-$(scripts/redis.sh)}
 export CELERY_RESULT_BACKEND=${CELERY_RESULT_BACKEND:-$REDIS_URL}
 .venv/bin/python manage.py seed_demo
+logs=${MOTIONEVAL_LOG_DIR:-var/log}
+mkdir -p "$logs"
+declare -A names=()
 pids=()
 cleanup() { kill "${pids[@]}" 2>/dev/null || true; wait 2>/dev/null || true; }
-trap cleanup EXIT INT TERM
+trap cleanup EXIT
+trap 'exit 130' INT TERM
 inst=${MOTIONEVAL_INSTALLATION:-motioneval}
-.venv/bin/celery -A worker.celery_app worker -Q models -c 1 -n "models-$inst@%h" --loglevel=INFO & pids+=($!)
-.venv/bin/celery -A backend.celery worker -Q web -c 1 -n "web-$inst@%h" --loglevel=INFO & pids+=($!)
-# The built-in systems are whatever checkpoints the model worker reports (the demo models by default).
-.venv/bin/python manage.py register_builtin_systems --wait 120 &
+# start NAME LOG COMMAND...: a long-running process whose output goes to the terminal and to its log.
+start() {
+  local name=$1 log=$2; shift 2
+  "$@" > >(tee -a "$log") 2>&1 &
+  pids+=($!); names[$!]="$name (log: $log)"
+}
+# Torch threads per model process: the classes share the cores, and one sample's model time is small.
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
+for class in interactive batch render; do
+  start "the $class worker" "$logs/$class.log" \
+    .venv/bin/celery -A worker.celery_app worker -Q "$class" -c 1 -n "$class-$inst@%h" --loglevel=INFO
+done
+start "the web worker" "$logs/web.log" \
+  .venv/bin/celery -A backend.celery worker -Q web -c 2 -n "web-$inst@%h" --loglevel=INFO
 base="http://${HOST:-127.0.0.1}:${PORT:-8000}"
+start "gunicorn" "$logs/gunicorn.log" \
+  .venv/bin/gunicorn backend.wsgi --bind "${HOST:-127.0.0.1}:${PORT:-8000}" --workers 2 --threads 4 --access-logfile -
+# The built-in systems are whatever checkpoints the batch worker reports (the demo models by default). A
+# one-off step, so it is not among the processes watched below.
+.venv/bin/python manage.py register_builtin_systems --wait 120 &
 echo "MotionEval: $base/  researchers: $base/studies/  raters of the example study: $base/r/demo-captions/"
-echo "(Redis: $REDIS_URL; health: $base/health/; stays in the foreground, Ctrl-C stops everything)"
-.venv/bin/gunicorn backend.wsgi --bind "${HOST:-127.0.0.1}:${PORT:-8000}" --workers 2 --threads 4 --access-logfile - & pids+=($!)
-wait -n
+echo "(Redis: $REDIS_URL; health: $base/health/; logs: $logs/; stays in the foreground, Ctrl-C stops everything)"
+set +e
+wait -n -p died "${pids[@]}"
+code=$?
+set -e
+echo "make run: ${names[$died]:-a process} exited with status $code; stopping the others." >&2
+exit $(( code == 0 ? 1 : code ))

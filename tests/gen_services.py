@@ -4,7 +4,7 @@ import os
 import signal
 from pathlib import Path
 
-from tests.services import start_worker, stop
+from tests.services import MODEL_QUEUES, live_workers, start_worker, stop
 
 # Short enough that a message of a SIGKILLed worker comes back within a test, long enough for a tiny batch.
 LIMITS = {"MOTIONEVAL_TASK_SOFT_LIMIT": "40", "MOTIONEVAL_TASK_HARD_LIMIT": "45",
@@ -22,15 +22,14 @@ def models_env(ckpt_root: Path | None, media: Path, **extra) -> dict:
 def start_models_worker(redis_url: str, ckpt_root: Path | None, media: Path, logfile: Path, name: str = "a", **extra):
     from worker.celery_app import app
 
-    return start_worker(app, "worker.celery_app", "models", redis_url, logfile, env=models_env(ckpt_root, media, **extra),
-                        ready=lambda a: _holds_checkpoints(a, name), name=name)
+    return start_worker(app, "worker.celery_app", MODEL_QUEUES, redis_url, logfile,
+                        env=models_env(ckpt_root, media, **extra), ready=lambda a: _holds_checkpoints(a, name), name=name)
 
 
 def _holds_checkpoints(app, name: str) -> bool:
-    """The worker answers the checkpoints broadcast (it imports torch in the background after start). A broadcast,
-    not a task: a task would wait behind whatever the queue already holds."""
-    replies = app.control.broadcast("motioneval_checkpoints", reply=True, timeout=1.0) or []
-    return any(f"models{name}-" in worker and answer.get("checkpoints") for r in replies for worker, answer in r.items())
+    """The worker lists its checkpoints in the worker inventory (its heartbeat; not a task, which would wait
+    behind whatever the queue already holds)."""
+    return any(f"models{name}-" in worker and e.get("checkpoints") for worker, e in live_workers(app.conf.broker_url).items())
 
 
 def start_web_worker(redis_url: str, db_url: str, media: Path, logfile: Path, previews: bool = False):
@@ -39,7 +38,7 @@ def start_web_worker(redis_url: str, db_url: str, media: Path, logfile: Path, pr
     return start_worker(app, "backend.celery", "web", redis_url, logfile,
                         env={**LIMITS, "DATABASE_URL": db_url, "MEDIA_ROOT": str(media),
                              "MOTIONEVAL_PREVIEWS": "1" if previews else "0"},
-                        ready=lambda a: any("test-web" in n for r in a.control.ping(timeout=0.5) for n in r))
+                        ready=lambda a: any("test-web" in n for n in live_workers(a.conf.broker_url)))
 
 
 def kill_tree(proc):

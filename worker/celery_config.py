@@ -12,6 +12,11 @@ import os
 INSTALLATION = os.environ.get("MOTIONEVAL_INSTALLATION", "motioneval")
 REDIS_URL = os.environ.get("REDIS_URL", "redis://127.0.0.1:6379/0")
 
+# Work classes, each on its own queue and worker processes, so a visitor's request never waits behind a
+# study's batch or a render (docs/generation.md): interactive (the demo), batch (studies), render (previews).
+INTERACTIVE, BATCH, RENDER, WEB = "interactive", "batch", "render", "web"
+MODEL_QUEUES = (INTERACTIVE, BATCH, RENDER)
+
 
 def _seconds(name: str, default: float) -> float:
     raw = os.environ.get(name, "")
@@ -44,8 +49,11 @@ def settings(default_queue: str) -> dict:
         "accept_content": ["json"],
         "result_accept_content": ["json"],
         "task_default_queue": default_queue,
-        "task_routes": {"worker.*": {"queue": "models"}, "generation.*": {"queue": "web"},
-                     "studies.*": {"queue": "web"}, "results.*": {"queue": "web"}},
+        # Defaults only: the backend names the queue of every model message (a demo request is interactive,
+        # a study's batch is batch), so one task serves either class.
+        "task_routes": {"worker.render_preview": {"queue": RENDER}, "demo.*": {"queue": INTERACTIVE},
+                        "worker.*": {"queue": BATCH}, "generation.*": {"queue": WEB},
+                        "studies.*": {"queue": WEB}, "results.*": {"queue": WEB}},
         "task_acks_late": True,
         "task_reject_on_worker_lost": True,
         "task_track_started": True,

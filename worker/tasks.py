@@ -1,9 +1,8 @@
-"""Celery tasks of the `models` queue. Heavy imports (torch, pyrender) happen inside the tasks,
+"""Celery tasks of the model queues (interactive, batch, render: worker/celery_config.py). Heavy imports (torch, pyrender) happen inside the tasks,
 so a worker starts fast and the module stays importable anywhere."""
 import time
 
 from celery import signals
-from celery.worker import control
 
 from worker.celery_app import app
 
@@ -62,21 +61,22 @@ def _run(task, body, **kwargs) -> dict:
         raise
 
 
+_heartbeat: list = []
+
+
 @signals.worker_ready.connect
-def _warm_inventory(**_):
-    """Import the registry (and torch) in the worker's main process in the background, so the first
-    motioneval_checkpoints broadcast answers within the backend's one-second timeout."""
-    import threading
+def _start_heartbeat(sender=None, **_):
+    """Keep this worker's inventory entry fresh in Redis (worker/inventory.py): its queues and checkpoints."""
+    from worker.inventory import Heartbeat
 
-    threading.Thread(target=lambda: __import__("worker.tm2t.registry"), daemon=True).start()
+    queues = [q.name for q in sender.task_consumer.queues]
+    _heartbeat.append(Heartbeat(app.conf.broker_url, sender.hostname, queues).start())
 
 
-@control.inspect_command(name="motioneval_checkpoints")
-def checkpoints_command(state) -> dict:
-    """Broadcast answer: what this worker can run (docs/generation.md); the health page and the study page ask."""
-    from worker import model_batches
-
-    return model_batches.inventory(state.consumer.hostname)
+@signals.worker_shutdown.connect
+def _stop_heartbeat(**_):
+    for beat in _heartbeat:
+        beat.stop()
 
 
 @app.task(name="worker.generate", bind=True)
@@ -98,11 +98,3 @@ def describe(self, checkpoint: str, clips: list, method: str = "beam", beam_size
     return _run(self, model_batches.describe, checkpoint=checkpoint, clips=clips, method=method,
                 beam_size=beam_size, top_k=top_k, temperature=temperature, seed=seed, max_len=max_len,
                 n_samples=n_samples)
-
-
-@app.task(name="worker.checkpoints", bind=True)
-def checkpoints(self) -> dict:
-    """The checkpoints this worker can run (the same answer as the motioneval_checkpoints broadcast)."""
-    from worker import model_batches
-
-    return model_batches.inventory(self.request.hostname or "")

@@ -1,16 +1,16 @@
 """The demo's JSON API: generate, describe, follow a request, worker health. Every refusal is JSON
-``{"error": ...}`` with a status that says why (400 bad input, 413 too big, 429 too often, 503 workers)."""
+``{"error": ...}`` with a status that says why (400 bad input, 413 too big, 429 too often, 503 workers).
+Nothing here waits on a worker: a submit answers at once (202, or 200 from the cache) and the page polls."""
 import hashlib
 import json
 
 from django.conf import settings
-from django.core.cache import cache
 from django.db.models import Q
 from django.http import JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.views.decorators.http import require_GET, require_POST
 
-from backend.celery import app
+from backend import workers
 from backend.demo import fairuse, jobs
 from backend.demo.clips import npy_bytes, store_clip
 from backend.demo.fairuse import Refused
@@ -22,8 +22,6 @@ from backend.workers import QueueUnavailable
 
 MAX_SAMPLES = 3
 MAX_TEXTS = 5  # prompt variants: a prompt and up to four edits
-FIRST_WAIT_S = 1.5  # the submit answers with the result when it is ready this soon (one round trip)
-CHECKPOINTS_TTL = 300
 
 
 def _payload(request) -> dict:
@@ -55,18 +53,16 @@ def _number(data, name, kind, default, lo, hi):
 
 
 def checkpoint_choices(kind: str) -> list[str]:
-    """Checkpoints a model worker has for ``kind`` (text2motion / motion2text; the service's
-    ``worker.checkpoints``), the configured default first; only the default when no worker answers."""
+    """Checkpoints an interactive worker holds for ``kind`` (text2motion / motion2text; the worker inventory),
+    the configured default first; only the default when no worker runs."""
     default = settings.DEMO_T2M_CHECKPOINT if kind == "text2motion" else settings.DEMO_M2T_CHECKPOINT
-    found = cache.get("demo:checkpoints")
-    if found is None:
-        try:
-            found = app.send_task("worker.checkpoints", queue="models", retry=False).get(timeout=2)["checkpoints"]
-            cache.set("demo:checkpoints", found, CHECKPOINTS_TTL)
-        except Exception:  # noqa: BLE001 - no broker or no worker: offer the default only
-            found = []
+    try:
+        inv = workers.inventory()
+    except Exception:  # noqa: BLE001 - no broker: offer the default only
+        inv = {}
     kinds = ("text2motion", "text2motion_transformer") if kind == "text2motion" else ("motion2text",)
-    names = sorted(c["name"] for c in found if c.get("kind") in kinds)
+    names = sorted({c["name"] for e in inv.values() if workers.INTERACTIVE in e.get("queues", ())
+                    for c in e.get("checkpoints") or [] if c.get("kind") in kinds})
     return [default] + [n for n in names if n != default]
 
 
@@ -108,23 +104,22 @@ def _refusal(exc: Refused, request=None):
 
 
 def _run(kind, params, visitor, notices, task_kwargs, source=None):
-    """Answer from the cache, or check fair use, queue, and wait briefly for the answer."""
+    """Answer from the cache, or check fair use and queue it (the page polls for the answer)."""
     hit = jobs.cached(kind, params)
     if hit is not None:
-        progress = jobs.wait(hit, 0) if hit.pending else None
+        progress = jobs.refresh(hit) if hit.pending else None
         resp = _answer(hit, progress, notices=notices)
         resp["X-Demo-Cache"] = "hit"
         return resp
     fairuse.check_allowed(visitor)
-    if cache.get("demo:workers-up") is False:
-        raise Refused(jobs.WORKERS_DOWN, status=503, retry_after=30)
+    if not jobs.workers_up():
+        raise Refused(jobs.REFUSED_DOWN, status=503, retry_after=30)
     try:
         req = jobs.submit(kind, params, visitor, notices=notices, source=source, task_kwargs=task_kwargs)
     except QueueUnavailable as exc:
         raise Refused("The demo cannot take requests right now: its task queue is down. Please try again "
                       f"later. ({exc})", status=503, retry_after=60) from None
-    progress = jobs.wait(req, FIRST_WAIT_S)
-    resp = _answer(req, progress, status=200 if not req.pending else 202)
+    resp = _answer(req, {}, status=200 if not req.pending else 202)
     resp["X-Demo-Cache"] = "miss"
     return resp
 
@@ -200,15 +195,9 @@ def describe(request):
 
 @require_GET
 def result(request, uid):
+    """The request's state now (the page polls this; it never waits)."""
     req = get_object_or_404(DemoRequest, uid=uid)
-    wait_s = min(max(float(request.GET.get("wait", 0) or 0), 0), 5)
-    since = None
-    if request.GET.get("since"):
-        try:
-            since = json.loads(request.GET["since"])
-        except ValueError:
-            since = None
-    progress = jobs.wait(req, wait_s, since) if req.pending else None
+    progress = jobs.refresh(req) if req.pending else None
     return _answer(req, progress)
 
 

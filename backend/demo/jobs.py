@@ -1,32 +1,33 @@
-"""Demo requests on the model workers: submit (or answer from the cache), follow, store the result.
+"""Demo requests on the generation service's one path: each request is a generation job without a study
+(backend/generation/jobs.py) on the ``interactive`` queue, stored by the web queue when it finishes.
 
-One Celery round trip per request: the task is sent by name to the `models` queue, and the first poll that
-sees it finished stores the result (idempotently: the request row is locked and its status checked, so two
-polls racing store it once). Identical requests share one DemoRequest: its key is the sha256 of the
-canonical parameters, so a repeated request is answered from what is stored.
+No web request waits for a model: the submit answers at once, the page polls the request, and each poll reads
+the database (and the task's progress, one Redis read). The first poll that sees the job done records the
+request's own rows (its motions, its gallery) from the job's stored result, once (the request row is locked and
+its status checked). Identical requests share one DemoRequest: its key is the sha256 of the canonical
+parameters, so a repeated request is answered from what is stored.
 """
 import hashlib
 import json
-import time
 
 from celery.result import AsyncResult
-from django.core.cache import cache
 from django.db import transaction
 from django.utils import timezone
 
 from backend import workers
 from backend.celery import app
-from backend.demo.clips import store_clip
 from backend.demo.models import DemoMotion, DemoRequest
-from backend.studies.clip_views import clip_bytes
-from worker.motion.wire import decode_joints
+from backend.generation import jobs as generation
+from backend.generation.models import GenerationJob
+from backend.studies.models import MotionClip
 
 TASKS = {DemoRequest.Kind.GENERATE: "demo.generate", DemoRequest.Kind.DESCRIBE: "demo.describe",
          DemoRequest.Kind.TOKENS: "demo.token_gallery"}
-STALL_SECONDS = 10  # waiting longer than this with no model worker alive: say the workers are down
-HEALTH_TTL = 15
+STALL_SECONDS = 10  # waiting longer than this with no interactive worker alive: say the workers are down
 WORKERS_DOWN = ("The model workers are not running right now, so nothing can be generated. Your request is "
-                "kept and runs as soon as they are back; " + workers.START_HINT + ".")
+                "kept and runs as soon as they are back; " + workers.start_hint(workers.INTERACTIVE) + ".")
+REFUSED_DOWN = ("The demo's model worker is not running right now, so nothing can be generated. Please try "
+                "again in a minute.")
 
 
 def request_key(kind: str, params: dict) -> str:
@@ -39,34 +40,37 @@ def cached(kind: str, params: dict) -> DemoRequest | None:
             .exclude(status=DemoRequest.Status.FAILED).order_by("created_at").first())
 
 
+def workers_up() -> bool:
+    """Whether an interactive worker is alive (the worker inventory: one Redis read, no broadcast)."""
+    return bool(workers.on_queue(workers.INTERACTIVE))
+
+
 def submit(kind: str, params: dict, visitor: str, *, notices=(), source=None, task_kwargs=None) -> DemoRequest:
-    """Create the request and send its task. Raises QueueUnavailable (nothing stored) when Redis is down."""
-    req = DemoRequest(kind=kind, key=request_key(kind, params), params=params, visitor=visitor,
-                      notices=list(notices), source=source)
-    result = workers.send(TASKS[kind], kwargs=task_kwargs if task_kwargs is not None else params)
-    req.task_id = result.id
-    req.save()
+    """Create the request and its job. Raises QueueUnavailable (nothing stored) when Redis is down."""
+    kwargs = task_kwargs if task_kwargs is not None else params
+    try:
+        job = generation.start_request(TASKS[kind], kwargs, queue=workers.INTERACTIVE)
+    except generation.ServiceUnavailable as exc:
+        raise workers.QueueUnavailable(str(exc)) from exc
+    req = DemoRequest.objects.create(kind=kind, key=request_key(kind, params), params=params, visitor=visitor,
+                                     notices=list(notices), source=source, job=job)
+    if job.state == GenerationJob.State.FAILED:  # the message could not be sent: say so now
+        refresh(req)
     return req
 
 
-def workers_up() -> bool:
-    """Whether a model worker answered recently (cached: the check itself waits up to a second)."""
-    up = cache.get("demo:workers-up")
-    if up is None:
-        up = bool(workers.models_workers(timeout=1.0))
-        cache.set("demo:workers-up", up, HEALTH_TTL)
-    return up
-
-
-def _store(req: DemoRequest, value) -> None:
+def _store(req: DemoRequest, value: dict) -> None:
+    """The request's own rows from its job's stored result (motions are clips already, written by the web queue)."""
     if req.kind == DemoRequest.Kind.GENERATE:
+        uids = [m["clip"] for entry in value["texts"] for m in entry.get("motions", [])]
+        clips = {str(c.uid): c for c in MotionClip.objects.filter(uid__in=uids)}
+        texts = []
         for ti, entry in enumerate(value["texts"]):
-            for si, m in enumerate(entry.pop("motions", [])):
-                clip = store_clip(decode_joints(m["joints"], name=f"motion {si} of text {ti}"),
-                                  source=f"demo {req.uid} text {ti}")
-                clip_bytes(clip)  # encode the .mclip now: the player's request that follows is a file read
+            for si, m in enumerate(entry.get("motions", [])):
+                clip = clips[m["clip"]]
                 DemoMotion.objects.create(request=req, text_index=ti, sample_index=si, text=entry["text"], clip=clip)
-        req.result = {"checkpoint": value["checkpoint"], "texts": value["texts"]}
+            texts.append({k: v for k, v in entry.items() if k != "motions"})
+        req.result = {"checkpoint": value["checkpoint"], "texts": texts}
     elif req.kind == DemoRequest.Kind.TOKENS:
         from backend.demo.tokens import store_gallery
         req.result = store_gallery(req, value)
@@ -74,47 +78,56 @@ def _store(req: DemoRequest, value) -> None:
         req.result = value
 
 
-def refresh(req: DemoRequest) -> dict:
-    """Bring a pending request up to date with its task; returns the live progress {state, done, total, stage}."""
-    if not req.pending:
-        return {}
-    res = AsyncResult(req.task_id, app=app)
-    state, info = res.state, res.info
-    progress = {"state": state, "done": 0, "total": 0, "stage": ""}
+def _progress(job: GenerationJob) -> dict:
+    """The running task's own progress {state, done, total, stage} (one read of the result backend)."""
+    progress = {"state": "PENDING", "done": 0, "total": 0, "stage": ""}
+    batch = job.batches.first()
+    if batch is None or not batch.task_id:
+        return progress
+    try:
+        res = AsyncResult(batch.task_id, app=app)
+        state, info = res.state, res.info
+    except Exception:  # noqa: BLE001 - the result backend away: nothing new to report
+        return progress
+    progress["state"] = state
     if state == "PROGRESS" and isinstance(info, dict):
         progress.update(done=int(info.get("done", 0)), total=int(info.get("total", 0)),
                         stage=str(info.get("stage", "")))
-    if state in ("SUCCESS", "FAILURE"):
-        with transaction.atomic():
-            locked = DemoRequest.objects.select_for_update().get(pk=req.pk)
-            if locked.pending:
-                if state == "SUCCESS":
-                    try:
-                        _store(locked, info)
-                        locked.status = DemoRequest.Status.DONE
-                    except (ValueError, KeyError, TypeError) as exc:
-                        locked.status, locked.error = DemoRequest.Status.FAILED, f"the result could not be stored: {exc}"
-                else:
-                    locked.status = DemoRequest.Status.FAILED
-                    locked.error = f"{type(info).__name__}: {info}" if isinstance(info, Exception) else str(info)
-                locked.finished_at = timezone.now()
-                locked.save()
-        req.refresh_from_db()
-    elif state in ("STARTED", "PROGRESS") and req.status == DemoRequest.Status.QUEUED:
-        DemoRequest.objects.filter(pk=req.pk).update(status=DemoRequest.Status.RUNNING)
-        req.status = DemoRequest.Status.RUNNING
     return progress
 
 
-def wait(req: DemoRequest, seconds: float, since: dict | None = None) -> dict:
-    """Refresh until the request finishes, its progress differs from ``since``, or ``seconds`` pass (a short
-    long-poll: the visitor sees the result as soon as it exists, without a fast polling loop)."""
-    deadline = time.monotonic() + seconds
-    while True:
-        progress = refresh(req)
-        if not req.pending or (since is not None and progress != since) or time.monotonic() >= deadline:
-            return progress
-        time.sleep(0.02)
+def refresh(req: DemoRequest) -> dict:
+    """Bring a pending request up to date with its job; returns the live progress {state, done, total, stage}."""
+    if not req.pending:
+        return {}
+    job = GenerationJob.objects.get(pk=req.job_id) if req.job_id else None
+    if job is None:  # a request whose job was never created: nothing will ever answer it
+        DemoRequest.objects.filter(pk=req.pk).update(
+            status=DemoRequest.Status.FAILED, error="the request was never sent", finished_at=timezone.now())
+        req.refresh_from_db()
+        return {}
+    if job.is_active:
+        progress = _progress(job)
+        if progress["state"] in ("STARTED", "PROGRESS") and req.status == DemoRequest.Status.QUEUED:
+            DemoRequest.objects.filter(pk=req.pk).update(status=DemoRequest.Status.RUNNING)
+            req.status = DemoRequest.Status.RUNNING
+        return progress
+    with transaction.atomic():
+        locked = DemoRequest.objects.select_for_update().get(pk=req.pk)
+        if locked.pending:
+            if job.state == GenerationJob.State.DONE and job.outputs:
+                try:
+                    _store(locked, job.outputs[0])
+                    locked.status = DemoRequest.Status.DONE
+                except (ValueError, KeyError, TypeError) as exc:
+                    locked.status, locked.error = DemoRequest.Status.FAILED, f"the result could not be stored: {exc}"
+            else:
+                locked.status = DemoRequest.Status.FAILED
+                locked.error = job.error or "the model worker returned nothing"
+            locked.finished_at = timezone.now()
+            locked.save()
+    req.refresh_from_db()
+    return {}
 
 
 def queue_position(req: DemoRequest) -> int:
@@ -129,7 +142,7 @@ def queue_position(req: DemoRequest) -> int:
 
 
 def stalled_message(req: DemoRequest, progress: dict) -> str:
-    if req.status == DemoRequest.Status.QUEUED and progress.get("state") == "PENDING" and \
+    if req.status == DemoRequest.Status.QUEUED and progress.get("state", "PENDING") == "PENDING" and \
             (timezone.now() - req.created_at).total_seconds() > STALL_SECONDS and not workers_up():
         return WORKERS_DOWN
     return ""

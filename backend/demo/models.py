@@ -26,7 +26,8 @@ class DemoRequest(models.Model):
     notices = models.JSONField(default=list, help_text="What the visitor should know (truncation, cropping).")
     visitor = models.CharField(max_length=64, db_index=True, help_text="Salted hash of the visitor's address.")
     status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED, db_index=True)
-    task_id = models.CharField(max_length=200, blank=True)
+    job = models.OneToOneField("generation.GenerationJob", null=True, blank=True, on_delete=models.SET_NULL,
+                               related_name="demo_request", help_text="The generation job that answers it.")
     result = models.JSONField(default=dict, blank=True)
     error = models.TextField(blank=True)
     source = models.ForeignKey(MotionClip, null=True, blank=True, on_delete=models.SET_NULL, related_name="+",

@@ -1,16 +1,12 @@
-"""/health/ (HTML) and /health.json: Redis, the database, and each queue's workers with the checkpoints the
-model workers hold. 200 when Redis and the database answer, 503 otherwise (for load balancers and people)."""
+"""/health/ (HTML) and /health.json: Redis, the database, and each work class's workers (with the checkpoints
+the model workers hold) and queue length. 200 when Redis and the database answer, 503 otherwise (for load
+balancers and people). Everything comes from the worker inventory in Redis: no broadcast, no waiting."""
 import time
 
-import redis
 from django.db import connection
 from django.shortcuts import render
 
-from backend import celery_settings
-from backend.celery import app
-from backend.generation import systems
-
-QUEUES = ("models", "web")
+from backend import celery_settings, workers
 
 
 def _timed(fn):
@@ -23,11 +19,9 @@ def _timed(fn):
 
 
 def _redis() -> dict:
-    client = redis.Redis.from_url(app.conf.broker_url, socket_timeout=2, socket_connect_timeout=2)
-    info = client.info("server")
-    prefix = celery_settings.INSTALLATION + ":"
+    info = workers._redis().info("server")
     return {"version": info.get("redis_version"), "installation": celery_settings.INSTALLATION,
-            "waiting": {q: client.llen(prefix + q) for q in QUEUES}}
+            "waiting": workers.queue_lengths()}
 
 
 def _database() -> dict:
@@ -39,34 +33,40 @@ def _database() -> dict:
 
 
 def _workers() -> dict:
-    queues = app.control.inspect(timeout=1.0).active_queues() or {}
-    inventories = systems.worker_checkpoints(timeout=1.0, fresh=True)
-    by_queue = {q: [] for q in QUEUES}
-    for name, qs in sorted(queues.items()):
-        for q in qs:
-            entry = {"name": name}
-            if q.get("name") == "models":
-                inv = inventories.get(name, {})
-                entry["checkpoints"] = inv.get("checkpoints", [])
-                entry["root"] = inv.get("root", "")
-            by_queue.setdefault(q.get("name"), []).append(entry)
+    """{queue: [{name, checkpoints, root, seen_s}]} for every work class, from the inventory."""
+    now = time.time()
+    by_queue = {q: [] for q in workers.QUEUES}
+    for name, e in sorted(workers.inventory().items()):
+        for q in e.get("queues", ()):
+            entry = {"name": name, "seen_s": round(max(0.0, now - float(e.get("at") or now)), 1)}
+            if q in (workers.INTERACTIVE, workers.BATCH):
+                entry["checkpoints"] = e.get("checkpoints") or []
+                entry["root"] = e.get("root", "")
+            by_queue.setdefault(q, []).append(entry)
     return {"queues": by_queue}
+
+
+CLASSES = {workers.INTERACTIVE: "the visitor demo", workers.BATCH: "study generation", workers.RENDER: "previews",
+           workers.WEB: "storing results, aggregation"}
 
 
 def report() -> dict:
     r = _timed(_redis)
     db = _timed(_database)
-    workers = _timed(_workers) if r["ok"] else {"ok": False, "error": "Redis is not reachable", "queues": {}}
+    found = _timed(_workers) if r["ok"] else {"ok": False, "error": "Redis is not reachable", "queues": {}}
     ok = r["ok"] and db["ok"]
-    return {"status": "ok" if ok else "unavailable", "redis": r, "database": db, "workers": workers,
-            "message": "" if r["ok"] else "generation service unavailable: Redis does not answer"}
+    waiting = r.get("waiting") or {}
+    classes = [{"queue": q, "serves": CLASSES.get(q, ""), "workers": ws, "waiting": waiting.get(q)}
+               for q, ws in found.get("queues", {}).items()]
+    return {"status": "ok" if ok else "unavailable", "redis": r, "database": db, "workers": found,
+            "classes": classes, "message": "" if r["ok"] else "generation service unavailable: Redis does not answer"}
 
 
 def health(request, fmt=None):
     body = report()
     if not (request.user.is_authenticated and request.user.is_staff):  # file paths are for researchers only
-        for workers in body["workers"].get("queues", {}).values():
-            for w in workers:
+        for found in body["workers"].get("queues", {}).values():
+            for w in found:
                 w.pop("root", None)
     code = 200 if body["status"] == "ok" else 503
     wants_json = fmt == "json" or request.GET.get("format") == "json" or \

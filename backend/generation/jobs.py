@@ -1,13 +1,15 @@
-"""Starting, retrying and reporting generation jobs (the backend side of docs/generation.md).
+"""Starting, retrying and reporting generation jobs: the one path for studies and the visitor demo
+(docs/generation.md).
 
-A job's inputs are split into batches of BATCH_SIZE, one ``worker.generate`` / ``worker.describe`` message
-each, linked to ``generation.store_batch`` (success) and ``generation.batch_failed`` (failure) on the ``web``
-queue, so the worker never touches the database. Study batches carry item pks and are rebuilt from the items
-when (re)sent; study-less (demo) batches keep their inputs in the batch row.
+A study's job is split into batches of BATCH_SIZE items, one ``worker.generate`` / ``worker.describe`` message
+each on the ``batch`` queue; a visitor's request is a job without a study and one batch (a ``demo.*`` task on the
+``interactive`` queue). Every message is linked to ``generation.store_batch`` (success) and
+``generation.batch_failed`` (failure) on the ``web`` queue, so the worker never touches the database and no web
+request ever waits for a result: pages poll the job (``status``). Study batches carry item pks and are rebuilt
+from the items when (re)sent (clips travel as media paths); study-less batches keep their kwargs in the row.
 """
 from __future__ import annotations
 
-import io
 import os
 
 from celery.result import AsyncResult
@@ -19,10 +21,10 @@ from backend.celery import app
 from backend.generation.models import GenerationBatch, GenerationJob
 from backend.generation.systems import TASK_FOR
 from backend.studies.models import Candidate, Item, Study, System
-from worker.motion.io import load_joints
-from worker.motion.wire import encode_joints
 
 BATCH_SIZE = int(os.environ.get("MOTIONEVAL_GENERATION_BATCH", "32"))
+# Study-less jobs: the visitor demo's tasks (worker/demo_tasks.py), one batch each.
+REQUEST_TASKS = ("demo.generate", "demo.describe", "demo.token_gallery")
 UNAVAILABLE = "generation service unavailable"
 STALL_SECONDS = 15
 
@@ -92,7 +94,7 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
     with transaction.atomic():
         job = GenerationJob.objects.create(requested_by=user, study=study, system=system,
                                            task_name=TASK_FOR[system.generator], checkpoint=system.checkpoint,
-                                           params=params, total=len(items))
+                                           params=params, queue=workers.BATCH, total=len(items))
         for k in range(0, len(items), BATCH_SIZE):
             GenerationBatch.objects.create(job=job, index=k // BATCH_SIZE,
                                            request_ids=[str(i.pk) for i in items[k:k + BATCH_SIZE]])
@@ -102,66 +104,35 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
     return job
 
 
-def start_request(task_name: str, checkpoint: str, inputs: list, params: dict | None = None,
+def start_request(task_name: str, kwargs: dict, *, checkpoint: str = "", queue: str = workers.INTERACTIVE,
                   user=None) -> GenerationJob:
-    """A study-less job (the visitor demo): ``inputs`` are texts (worker.generate) or clip objects
-    (worker.describe, docs/generation.md); results land in ``job.outputs``."""
-    if task_name not in TASK_FOR.values():
-        raise GenerationRefused(f"unknown generation task {task_name!r}")
-    if not inputs:
-        raise GenerationRefused("nothing to generate: no inputs")
+    """A job without a study (the visitor demo): one batch that sends ``task_name(**kwargs)``; its result lands in
+    ``job.outputs[0]`` once the web queue has stored it. Raises ServiceUnavailable when Redis is away."""
+    if task_name not in REQUEST_TASKS:
+        raise GenerationRefused(f"unknown request task {task_name!r}")
     check_service()
     with transaction.atomic():
         job = GenerationJob.objects.create(requested_by=user if user and user.is_authenticated else None,
-                                           task_name=task_name, checkpoint=checkpoint, params=params or {},
-                                           total=len(inputs))
-        for k in range(0, len(inputs), BATCH_SIZE):
-            chunk = inputs[k:k + BATCH_SIZE]
-            GenerationBatch.objects.create(job=job, index=k // BATCH_SIZE,
-                                           request_ids=[str(k + j) for j in range(len(chunk))],
-                                           payload={"inputs": chunk})
+                                           task_name=task_name, checkpoint=checkpoint or kwargs.get("checkpoint", ""),
+                                           params={}, queue=queue, total=1)
+        GenerationBatch.objects.create(job=job, index=0, request_ids=["0"], payload={"kwargs": kwargs})
     send_batches(job, job.batches.all())
+    job.refresh_from_db()
     return job
 
 
-def clip_input(clip, request_id: str = "0") -> dict:
-    """A stored MotionClip as a worker.describe input, inline (workers need not share the media folder)."""
-    with clip.joints.open("rb") as f:
-        joints, _ = load_joints(io.BytesIO(f.read()), name=clip.source or str(clip.uid))
-    return {"request_id": str(request_id), "joints": encode_joints(joints)}
-
-
-def _outputs(job: GenerationJob) -> list | None:
-    """Study-less jobs' results with the URLs a page plays them from."""
-    if job.study_id is not None:
-        return None
-    out = []
-    for o in job.outputs:
-        o = dict(o)
-        if "clips" in o:
-            o["clips"] = [{"uid": u, "mclip": f"/clips/{u}.mclip", "view": f"/clips/{u}/view",
-                           "preview": f"/clips/{u}/preview", "video": f"/clips/{u}.mp4"} for u in o["clips"]]
-        out.append(o)
-    return out
-
-
 def batch_kwargs(job: GenerationJob, batch: GenerationBatch) -> dict:
-    kwargs = {"checkpoint": job.checkpoint, **job.params}
+    """The message's kwargs. Study clips go by media path (the workers share the media folder), not inline."""
     if job.study_id is None:
-        inputs = batch.payload["inputs"]
-    else:
-        items = Item.objects.select_related("motion").in_bulk([int(i) for i in batch.request_ids])
-        inputs = [items[int(i)] for i in batch.request_ids if int(i) in items]
-        inputs = ([clip_input(i.motion, i.pk) for i in inputs] if job.task_name == "worker.describe"
-                  else [i.text for i in inputs])
-        if job.task_name == "worker.generate":
-            kwargs["request_ids"] = [rid for rid in batch.request_ids if int(rid) in items]
+        return dict(batch.payload["kwargs"])
+    kwargs = {"checkpoint": job.checkpoint, **job.params}
+    items = Item.objects.select_related("motion").in_bulk([int(i) for i in batch.request_ids])
+    present = [rid for rid in batch.request_ids if int(rid) in items]
     if job.task_name == "worker.describe":
-        kwargs["clips"] = [dict(c, request_id=rid) for rid, c in zip(batch.request_ids, inputs)] \
-            if job.study_id is None else inputs
+        kwargs["clips"] = [{"request_id": rid, "path": items[int(rid)].motion.joints.name} for rid in present]
     else:
-        kwargs["texts"] = inputs
-        kwargs.setdefault("request_ids", batch.request_ids)
+        kwargs["texts"] = [items[int(rid)].text for rid in present]
+        kwargs["request_ids"] = present
     return kwargs
 
 
@@ -169,7 +140,7 @@ def send_batches(job: GenerationJob, batches):
     """Send each batch as one message; a broker failure marks the unsent batches failed (retry resends)."""
     for batch in batches:
         try:
-            result = workers.send(job.task_name, kwargs=batch_kwargs(job, batch), queue="models",
+            result = workers.send(job.task_name, kwargs=batch_kwargs(job, batch), queue=job.queue,
                                   link=app.signature("generation.store_batch", kwargs={"batch_id": batch.pk},
                                                      queue="web"),
                                   link_error=app.signature("generation.batch_failed",
@@ -266,15 +237,15 @@ def status(job: GenerationJob) -> dict:
     warning = ""
     if job.is_active and service["available"] and not started:
         waited = (timezone.now() - job.created_at).total_seconds()
-        if waited > STALL_SECONDS and not workers.models_workers():
-            warning = f"No model worker is running, so the job is waiting: {workers.START_HINT}."
+        if waited > STALL_SECONDS and not workers.on_queue(job.queue):
+            warning = f"No {job.queue} worker is running, so the job is waiting: {workers.start_hint(job.queue)}."
     end = job.finished_at or timezone.now()
     return {
-        "job": str(job.uid), "state": job.state, "task": job.task_name, "checkpoint": job.checkpoint,
+        "job": str(job.uid), "state": job.state, "task": job.task_name, "queue": job.queue, "checkpoint": job.checkpoint,
         "study": job.study.slug if job.study_id else None, "system": job.system.name if job.system_id else None,
         "total": job.total, "stored": job.stored, "done": min(job.total, job.stored + in_flight),
         "failed_items": len(job.item_errors), "item_errors": job.item_errors[:50], "error": job.error,
-        "warning": warning, "batches": rows, "outputs": _outputs(job),
+        "warning": warning, "batches": rows, "outputs": job.outputs if job.study_id is None else None,
         "created_at": job.created_at.isoformat(), "started_at": job.started_at and job.started_at.isoformat(),
         "finished_at": job.finished_at and job.finished_at.isoformat(),
         "elapsed_s": round((end - job.created_at).total_seconds(), 2), "model_seconds": round(job.model_seconds, 3),

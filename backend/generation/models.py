@@ -1,7 +1,7 @@
 """Generation requests and their batches (docs/generation.md).
 
-A job is one system's request over many inputs (a study's items that lack its candidate, or a demo visitor's
-text / clip); it is sent as batches of at most BATCH_SIZE inputs, one Celery message each, so several workers
+A job is one system's request over many inputs (a study's items that lack its candidate), or a visitor's one
+demo request (a job without a study, one batch); it is sent as batches of at most BATCH_SIZE inputs, one Celery message each, so several workers
 share a job and a lost worker costs one batch. Each batch is stored once: its row is locked while its result
 is stored and a stored batch ignores later deliveries.
 """
@@ -27,14 +27,16 @@ class GenerationJob(models.Model):
                                      related_name="generation_jobs")
     study = models.ForeignKey(Study, null=True, blank=True, on_delete=models.CASCADE, related_name="generation_jobs")
     system = models.ForeignKey(System, null=True, blank=True, on_delete=models.PROTECT, related_name="generation_jobs")
-    task_name = models.CharField(max_length=40)  # worker.generate or worker.describe
+    task_name = models.CharField(max_length=40)  # worker.generate / worker.describe, or a demo.* task
+    # The work class's queue (backend/workers.py): a study's job is batch work, a visitor's is interactive.
+    queue = models.CharField(max_length=20, default="batch")
     checkpoint = models.CharField(max_length=200)
     params = models.JSONField(default=dict, blank=True)  # decoding arguments sent with every batch
     state = models.CharField(max_length=10, choices=State.choices, default=State.QUEUED)
     total = models.PositiveIntegerField(default=0)
     stored = models.PositiveIntegerField(default=0)  # inputs whose result is stored (or refused, see item_errors)
     item_errors = models.JSONField(default=list, blank=True)  # [{"request_id", "label", "error"}]
-    outputs = models.JSONField(default=list, blank=True)  # study-less jobs: [{"request_id", "caption"|"clips"}]
+    outputs = models.JSONField(default=list, blank=True)  # study-less jobs: the result, motions stored as clip uids
     error = models.TextField(blank=True)
     model_seconds = models.FloatField(default=0.0)
     created_at = models.DateTimeField(auto_now_add=True)
@@ -61,7 +63,7 @@ class GenerationBatch(models.Model):
     job = models.ForeignKey(GenerationJob, on_delete=models.CASCADE, related_name="batches")
     index = models.PositiveIntegerField()
     request_ids = models.JSONField()  # item pks for study jobs
-    payload = models.JSONField(default=dict, blank=True)  # study-less jobs carry their inputs here
+    payload = models.JSONField(default=dict, blank=True)  # study-less jobs carry their task's kwargs here
     task_id = models.CharField(max_length=64, blank=True, db_index=True)
     state = models.CharField(max_length=10, choices=State.choices, default=State.QUEUED)
     attempts = models.PositiveSmallIntegerField(default=0)

@@ -1,4 +1,4 @@
-"""Storing a batch's result: candidates (and motion clips) for study jobs, outputs for demo jobs.
+"""Storing a batch's result: candidates (and motion clips) for study jobs, the result for study-less (demo) jobs.
 
 Runs on the ``web`` queue (generation.store_batch). Idempotent: the batch row is locked for the whole store
 and a batch already stored is left alone, and Candidate(item, system) is unique, so a result delivered twice
@@ -46,6 +46,27 @@ def _label(job: GenerationJob, items: dict, rid: str) -> str:
     return item.external_id if item else f"input {rid}"
 
 
+def _request_output(job: GenerationJob, result: dict, saved: list, new_clips: list) -> dict:
+    """A study-less job's result as its page reads it: every motion (``{"joints": <wire array>, …}`` in
+    ``demo.generate``'s texts) written as a clip, its uid in place of the array; a motion that is not a plausible
+    clip becomes that text's error."""
+    out = dict(result)
+    for ti, entry in enumerate(out.get("texts") or []):
+        kept = []
+        for si, m in enumerate(entry.get("motions") or []):
+            name = f"text {ti} motion {si}"
+            try:
+                joints = validate_joints(decode_joints(m["joints"], name=name), name=name)[0]
+            except (WireError, MotionFormatError, KeyError, TypeError) as exc:
+                entry["error"] = entry.get("error") or f"the model's motion could not be used: {exc}"
+                continue
+            clip = _new_clip(joints, f"demo ({job.checkpoint}): {str(entry.get('text', ''))[:200]}", saved)
+            new_clips.append(clip)
+            kept.append({**{k: v for k, v in m.items() if k != "joints"}, "clip": str(clip.uid)})
+        entry["motions"] = kept
+    return out
+
+
 def store(batch_id: int, result: dict) -> dict:
     """Store one batch's result. Returns {"stored", "errors", "clips"}: new clips get previews queued after."""
     saved: list = []
@@ -60,7 +81,10 @@ def store(batch_id: int, result: dict) -> dict:
             have = set(Candidate.objects.filter(item_id__in=list(items), system=job.system)
                        .values_list("item_id", flat=True)) if job.study_id else set()
             errors, outputs, n, new = [], [], 0, []
-            for entry in result.get("items", []):
+            if job.study_id is None:  # a visitor's request: its whole result, motions stored as clips
+                outputs.append(_request_output(job, result, saved, new_clips))
+                n = len(batch.request_ids)
+            for entry in result.get("items", []) if job.study_id else ():
                 rid = str(entry.get("request_id"))
                 if entry.get("error"):
                     errors.append({"request_id": rid, "label": _label(job, items, rid), "error": entry["error"]})
@@ -68,13 +92,9 @@ def store(batch_id: int, result: dict) -> dict:
                 n += 1
                 if job.task_name == "worker.describe":
                     caption = str(entry.get("caption") or "").strip()
-                    if job.study_id:
-                        if int(rid) in items and int(rid) not in have:
-                            have.add(int(rid))
-                            new.append(Candidate(item=items[int(rid)], system=job.system, text=caption))
-                    else:
-                        outputs.append({"request_id": rid, "caption": caption,
-                                        "captions": [str(c) for c in entry.get("captions") or [caption]]})
+                    if int(rid) in items and int(rid) not in have:
+                        have.add(int(rid))
+                        new.append(Candidate(item=items[int(rid)], system=job.system, text=caption))
                     continue
                 try:  # a motion that is not a plausible clip is that item's error, not the batch's
                     motions = [validate_joints(decode_joints(m, name=f"motion {k}"), name=f"motion {k}")[0]
@@ -85,18 +105,13 @@ def store(batch_id: int, result: dict) -> dict:
                     n -= 1
                     errors.append({"request_id": rid, "label": _label(job, items, rid), "error": str(exc)})
                     continue
-                if job.study_id:
-                    item = items.get(int(rid))
-                    if item is None or item.pk in have:
-                        continue
-                    have.add(item.pk)
-                    clip = _new_clip(motions[0], f"{job.system.name}: {item.text[:200]}", saved)
-                    new.append(Candidate(item=item, system=job.system, motion=clip))
-                    new_clips.append(clip)
-                else:
-                    clips = [_new_clip(m, f"demo ({job.checkpoint}): input {rid}", saved) for m in motions]
-                    new_clips += clips
-                    outputs.append({"request_id": rid, "clips": [str(c.uid) for c in clips]})
+                item = items.get(int(rid))
+                if item is None or item.pk in have:
+                    continue
+                have.add(item.pk)
+                clip = _new_clip(motions[0], f"{job.system.name}: {item.text[:200]}", saved)
+                new.append(Candidate(item=item, system=job.system, motion=clip))
+                new_clips.append(clip)
             # One INSERT per table: a row at a time was most of the storing time of a 32-motion batch on SQLite.
             MotionClip.objects.bulk_create(new_clips)  # sets their pks (RETURNING), which the candidates need
             Candidate.objects.bulk_create(new)  # unique (item, system) still guards against any double
@@ -148,3 +163,11 @@ def queue_previews(clip_pks: list[int]):
         return
     for clip in MotionClip.objects.filter(pk__in=clip_pks):
         previews.queue_preview(clip)
+
+
+def encode_for_players(clip_pks: list[int]):
+    """Write the .mclip of new clips now, on the web worker, so no page request pays for encoding them."""
+    from backend.studies.clip_views import clip_bytes
+
+    for clip in MotionClip.objects.filter(pk__in=clip_pks):
+        clip_bytes(clip)

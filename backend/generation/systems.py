@@ -1,21 +1,18 @@
 """Which built-in systems exist: the model workers say which checkpoints they hold, the backend never looks.
 
-Every models worker answers the ``motioneval_checkpoints`` broadcast with its checkpoints (registry name,
-kind, data set); each usable checkpoint offers a few decoding presets ("TM2T beam 2", "TM2T top-k 3", …),
+Every model worker keeps its checkpoints (registry name, kind, data set) in the worker inventory in Redis
+(backend/workers.py); each usable checkpoint offers a few decoding presets ("TM2T beam 2", "TM2T top-k 3", …),
 each a ``System`` of kind built-in, created when first chosen (or by ``manage.py register_builtin_systems``).
 The registry's default checkpoints (the shipped demo models) get the plain names; others carry their
 checkpoint name in brackets.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
-from backend.celery import app
+from backend import workers
 from backend.studies.models import Study, System
 
-BROADCAST = "motioneval_checkpoints"
-CACHE_SECONDS = 5.0
 GENERATORS = {"motion2text": (System.Generator.MOTION2TEXT,), "text2motion": (System.Generator.TEXT2MOTION,),
               "text2motion_transformer": (System.Generator.TEXT2MOTION,),
               # the evaluation's retrieval baselines answer with the nearest training caption / motion
@@ -32,7 +29,6 @@ PRESETS = {
 RETRIEVAL_PRESETS = {System.Generator.MOTION2TEXT: [("Retrieval: nearest caption", {})],
                      System.Generator.TEXT2MOTION: [("Retrieval: nearest motion", {})]}
 DATASET_OF_SKELETON = {"humanml3d": "t2m", "kit": "kit"}
-_cache: dict = {"at": 0.0, "value": None}
 
 
 @dataclass(frozen=True)
@@ -51,20 +47,11 @@ class Offer:
         return f"{self.checkpoint}|{self.name}"
 
 
-def worker_checkpoints(timeout: float = 1.0, fresh: bool = False) -> dict[str, dict]:
-    """{worker name: its inventory} from every models worker that answers within ``timeout`` (cached briefly;
-    raises the broker's error when Redis cannot be reached)."""
-    now = time.monotonic()
-    if not fresh and _cache["value"] is not None and now - _cache["at"] < CACHE_SECONDS:
-        return _cache["value"]
-    replies = app.control.broadcast(BROADCAST, reply=True, timeout=timeout) or []
-    found = {}
-    for reply in replies:
-        for name, answer in reply.items():
-            if isinstance(answer, dict) and isinstance(answer.get("checkpoints"), list):
-                found[name] = answer
-    _cache.update(at=now, value=found)
-    return found
+def worker_checkpoints(queue: str = workers.BATCH) -> dict[str, dict]:
+    """{worker name: its inventory entry} for the live model workers on ``queue`` (a study's generation runs on
+    the batch queue, the demo's on the interactive one). One Redis read; raises redis' error when it is away."""
+    inv = workers.inventory()
+    return {name: e for name, e in inv.items() if queue in e.get("queues", ()) and isinstance(e.get("checkpoints"), list)}
 
 
 def system_name(label: str, checkpoint: str, default: bool) -> str:
@@ -79,12 +66,12 @@ def offers(inventories: dict[str, dict]) -> list[Offer]:
             if c.get("kind") in GENERATORS:
                 by_ckpt.setdefault(c["name"], (c, []))[1].append(worker)
     out = []
-    for name, (c, workers) in sorted(by_ckpt.items(), key=lambda kv: (not kv[1][0].get("default"), kv[0])):
+    for name, (c, holders) in sorted(by_ckpt.items(), key=lambda kv: (not kv[1][0].get("default"), kv[0])):
         for gen in GENERATORS[c["kind"]]:
             presets = RETRIEVAL_PRESETS[gen] if c["kind"] == "retrieval" else PRESETS[gen]
             for label, decoding in presets:
                 out.append(Offer(system_name(label, name, bool(c.get("default"))), gen, name, decoding,
-                                 c.get("dataset", "t2m"), tuple(workers)))
+                                 c.get("dataset", "t2m"), tuple(holders)))
     return out
 
 

@@ -1,6 +1,6 @@
 """Web-queue tasks linked to every model batch (jobs.send_batches): store the result, or record the failure."""
+from celery import signals
 from celery.result import AsyncResult
-from celery.worker import control
 from django.db import OperationalError
 
 from backend.celery import app
@@ -16,8 +16,13 @@ def store_batch(self, result: dict, batch_id: int) -> dict:
         outcome = storing.store(batch_id, result)
     except GenerationBatch.DoesNotExist:
         return {"stored": 0, "missing_batch": batch_id}
-    storing.queue_previews(outcome.pop("clips"))
-    jobs.finish_if_done(GenerationBatch.objects.get(pk=batch_id).job_id)
+    job = GenerationBatch.objects.select_related("job").get(pk=batch_id).job
+    clips = outcome.pop("clips")
+    if job.study_id:
+        storing.queue_previews(clips)  # a study's clips get previews; a visitor's render only when asked
+    else:
+        storing.encode_for_players(clips)  # the player's request that follows is a file read
+    jobs.finish_if_done(job.pk)
     return outcome
 
 
@@ -30,8 +35,18 @@ def batch_failed(task_id: str, batch_id: int) -> str:
     return message
 
 
-@control.inspect_command(name="motioneval_checkpoints")
-def checkpoints_command(state) -> dict:
-    """Web workers hear the checkpoints broadcast too (it goes to every worker of the installation); they hold
-    none, and answering keeps their log free of unknown-command errors. systems.worker_checkpoints skips them."""
-    return {"worker": state.consumer.hostname, "queue": "web"}
+_heartbeat: list = []
+
+
+@signals.worker_ready.connect
+def _start_heartbeat(sender=None, **_):
+    """Web workers appear in the worker inventory too (backend/workers.py), so /health/ can show them."""
+    from backend.workers import Heartbeat
+
+    _heartbeat.append(Heartbeat(sender.hostname, [q.name for q in sender.task_consumer.queues]).start())
+
+
+@signals.worker_shutdown.connect
+def _stop_heartbeat(**_):
+    for beat in _heartbeat:
+        beat.stop()

@@ -4,6 +4,7 @@ from django.http import Http404, JsonResponse
 from django.shortcuts import redirect
 from django.views.decorators.http import require_GET, require_POST
 
+from backend import workers
 from backend.generation import jobs, systems
 from backend.generation.models import GenerationJob
 from backend.studies import access
@@ -30,8 +31,8 @@ def panel_context(study: Study) -> dict:
         lacking[o.key] = len(jobs.missing_items(study, system))
     ctx["generation_offers"] = [{"offer": o, "lacking": lacking[o.key]} for o in offers]
     if not inventories and not ctx["generation_message"]:
-        ctx["generation_message"] = ("No model worker answers right now; jobs you start wait in the queue until one "
-                                     "does (start one with: celery -A worker.celery_app worker -Q models).")
+        ctx["generation_message"] = ("No batch worker is running right now; jobs you start wait in the queue until one "
+                                     f"does ({workers.start_hint(workers.BATCH)}).")
     return ctx
 
 
@@ -50,7 +51,7 @@ def study_generate(request, study):
         messages.error(request, "Choose at least one built-in system to generate candidates with.")
         return redirect("studies:detail", slug=slug)
     try:
-        inventories = systems.worker_checkpoints(fresh=True)
+        inventories = systems.worker_checkpoints()
     except Exception as exc:  # noqa: BLE001 - kombu and redis raise many kinds; the message says which
         messages.error(request, f"{jobs.UNAVAILABLE}: the task queue cannot be reached ({exc}). Nothing was queued.")
         return redirect("studies:detail", slug=slug)

@@ -129,8 +129,9 @@ def preview_status(clip) -> dict:
             status["done"], status["total"] = int(info.get("done", 0)), int(info.get("total", 0))
         elif state == "PENDING" and clip.preview_requested_at and (
                 timezone.now() - clip.preview_requested_at).total_seconds() > STALL_SECONDS \
-                and not workers.models_workers():
-            status["error"] = f"No model worker is running, so the render is still waiting: {workers.START_HINT}."
+                and not workers.on_queue(workers.RENDER):
+            status["error"] = ("No render worker is running, so the render is still waiting: "
+                               f"{workers.start_hint(workers.RENDER)}.")
     return status
 
 

@@ -3,7 +3,7 @@
 Stack."""
 import pytest
 
-from tests.services import start_redis, start_worker, stop
+from tests.services import MODEL_QUEUES, start_redis, start_worker, stop
 
 
 @pytest.fixture(scope="session")
@@ -16,12 +16,12 @@ def redis_url(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def models_worker(redis_url, tmp_path_factory):
-    """A real `celery -A worker.celery_app worker -Q models` process; yields the worker's Celery app
+    """A real `celery -A worker.celery_app worker -Q interactive,batch,render` process; yields the worker's Celery app
     configured for the same Redis, so tests call tasks exactly as the backend does (by name)."""
     from worker.celery_app import app
 
     logfile = tmp_path_factory.mktemp("celery") / "worker.log"
-    proc = start_worker(app, "worker.celery_app", "models", redis_url, logfile, env={"PYOPENGL_PLATFORM": "egl"},
+    proc = start_worker(app, "worker.celery_app", MODEL_QUEUES, redis_url, logfile, env={"PYOPENGL_PLATFORM": "egl"},
                         ready=lambda a: a.send_task("worker.ping").get(timeout=2) == "pong")
     yield app
     stop(proc)

@@ -24,7 +24,8 @@ def finish(client, body, timeout=60):
     deadline = time.time() + timeout
     while body["status"] in ("queued", "running"):
         assert time.time() < deadline, body
-        body = client.get(body["poll"] + "?wait=2").json()
+        time.sleep(0.05)
+        body = client.get(body["poll"]).json()
     return body
 
 
@@ -96,7 +97,10 @@ def test_queue_cap_per_visitor_and_overall(client, settings):
     class Req:
         META = {"REMOTE_ADDR": "203.0.113.7"}
         headers = {}
-    DemoRequest.objects.create(kind="generate", key="x", visitor=visitor_id(Req), task_id="never-sent")
+    from backend.generation.models import GenerationJob
+
+    never_sent = GenerationJob.objects.create(task_name="demo.generate", queue="interactive", total=1)
+    DemoRequest.objects.create(kind="generate", key="x", visitor=visitor_id(Req), job=never_sent)
     settings.DEMO_QUEUE_CAP_PER_VISITOR = 1
     resp = post(client, "/demo/api/generate", {"text": "a person walks", "seed": 5})
     assert resp.status_code == 429 and "1 requests waiting" in resp.json()["error"]
@@ -191,7 +195,14 @@ def test_workers_down_is_a_friendly_message(client, monkeypatch, tmp_path):
     try:
         point_app_at(backend_app, url)
         monkeypatch.setattr(jobs, "STALL_SECONDS", 0)
-        body = post(client, "/demo/api/generate", {"text": "a person bows", "seed": 99}).json()
+        n = DemoRequest.objects.count()
+        refused = post(client, "/demo/api/generate", {"text": "a person bows", "seed": 99})
+        assert refused.status_code == 503 and int(refused["Retry-After"]) > 0, refused.content
+        assert "not running" in refused.json()["error"] and DemoRequest.objects.count() == n  # nothing kept
+        # A request queued before its worker went away says so while it waits.
+        req = jobs.submit("generate", {"texts": ["a person bows"], "seed": 99}, "v",
+                          task_kwargs={"texts": ["a person bows"], "seed": 99})
+        body = client.get(f"/demo/api/r/{req.uid}").json()
         assert body["status"] == "queued" and body["queue_position"] >= 1
         assert "model workers are not running" in body["waiting_message"]
         health = client.get("/demo/api/health").json()

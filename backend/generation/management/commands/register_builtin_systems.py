@@ -6,6 +6,7 @@ import time
 
 from django.core.management.base import BaseCommand, CommandError
 
+from backend import workers
 from backend.generation import systems
 
 
@@ -19,14 +20,14 @@ class Command(BaseCommand):
         deadline = time.monotonic() + wait
         while True:
             try:
-                inventories = systems.worker_checkpoints(timeout=1.0, fresh=True)
+                inventories = systems.worker_checkpoints()
             except Exception as exc:
                 raise CommandError(f"generation service unavailable: {exc}") from exc
             if inventories or time.monotonic() >= deadline:
                 break
             time.sleep(1)
         if not inventories:
-            raise CommandError("no model worker answered; start one with: celery -A worker.celery_app worker -Q models")
+            raise CommandError(f"no batch worker is running; {workers.start_hint(workers.BATCH)}")
         made = []
         for offer in systems.offers(inventories):
             try:
