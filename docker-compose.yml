@@ -1,5 +1,5 @@
 # MotionEval in production (docs/deploying.md): web (gunicorn + whitenoise), the web-queue worker, model
-# workers (scale with --scale worker=N), Redis with an append-only file, PostgreSQL with a volume.
+# workers per work class (interactive, batch, render; scale each with --scale batch=N), Redis with an append-only file, PostgreSQL with a volume.
 # Required in the environment or an .env file next to this file: SECRET_KEY, ALLOWED_HOSTS (the public host
 # names) and POSTGRES_PASSWORD. Put a TLS proxy in front of port 8000 (it must set X-Forwarded-Proto).
 x-env: &env
@@ -15,6 +15,21 @@ x-env: &env
   MOTIONEVAL_CHECKPOINTS: /data/checkpoints
   # Two installations on one Redis: give each its own name (it prefixes every Redis key and exchange).
   MOTIONEVAL_INSTALLATION: ${MOTIONEVAL_INSTALLATION:-motioneval}
+
+x-model-worker: &model-worker
+  build: {context: ., target: worker}
+  image: motioneval-worker:${MOTIONEVAL_VERSION:-latest}
+  environment: *env
+  volumes: [media:/data]
+  restart: unless-stopped
+  depends_on:
+    redis: {condition: service_healthy}
+
+x-model-health: &model-health
+  interval: 30s
+  timeout: 15s
+  retries: 3
+  start_period: 120s
 
 x-web-image: &web-image
   build: {context: ., target: web}
@@ -56,21 +71,26 @@ services:
       timeout: 15s
       retries: 3
       start_period: 30s
-  worker:  # scale out: docker-compose up -d --scale worker=4 (each container is its own host name)
-    build: {context: ., target: worker}
-    image: motioneval-worker:${MOTIONEVAL_VERSION:-latest}
-    command: sh -c 'exec celery -A worker.celery_app worker -Q models -c 1 -n "models-$$MOTIONEVAL_INSTALLATION@%h" --loglevel=INFO'
-    environment: *env
-    volumes: [media:/data]
-    restart: unless-stopped
-    depends_on:
-      redis: {condition: service_healthy}
+  # Model workers, one service per work class so each scales on its own (docs/deploying.md):
+  #   docker-compose up -d --scale batch=4   (each container is its own host name)
+  interactive:  # the visitor demo: kept free of batch and render work, so a visitor never waits behind them
+    <<: *model-worker
+    command: sh -c 'exec celery -A worker.celery_app worker -Q interactive -c 1 -n "interactive-$$MOTIONEVAL_INSTALLATION@%h" --loglevel=INFO'
     healthcheck:
-      test: ["CMD-SHELL", "celery -A worker.celery_app inspect ping -t 5 -d \"models-$$MOTIONEVAL_INSTALLATION@$$HOSTNAME\""]
-      interval: 30s
-      timeout: 15s
-      retries: 3
-      start_period: 120s
+      <<: *model-health
+      test: ["CMD-SHELL", "celery -A worker.celery_app inspect ping -t 5 -d \"interactive-$$MOTIONEVAL_INSTALLATION@$$HOSTNAME\""]
+  batch:  # a study's generation
+    <<: *model-worker
+    command: sh -c 'exec celery -A worker.celery_app worker -Q batch -c 1 -n "batch-$$MOTIONEVAL_INSTALLATION@%h" --loglevel=INFO'
+    healthcheck:
+      <<: *model-health
+      test: ["CMD-SHELL", "celery -A worker.celery_app inspect ping -t 5 -d \"batch-$$MOTIONEVAL_INSTALLATION@$$HOSTNAME\""]
+  render:  # pyrender previews (MP4, GIF, poster)
+    <<: *model-worker
+    command: sh -c 'exec celery -A worker.celery_app worker -Q render -c 1 -n "render-$$MOTIONEVAL_INSTALLATION@%h" --loglevel=INFO'
+    healthcheck:
+      <<: *model-health
+      test: ["CMD-SHELL", "celery -A worker.celery_app inspect ping -t 5 -d \"render-$$MOTIONEVAL_INSTALLATION@$$HOSTNAME\""]
   redis:
     image: redis:7-alpine
     # Append-only file, fsync every second: queued jobs and results survive a restart.

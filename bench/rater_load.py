@@ -131,7 +131,7 @@ class Stack:
             self._spawn("webworker", [sys.executable, "-m", "celery", "-A", "backend.celery", "worker", "-Q", "web", "-c", "1",
                                       "-n", f"web-load{os.getpid()}@%h", "--loglevel=WARNING"])
         if self.models_worker:
-            self._spawn("modelsworker", [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "-Q", "models",
+            self._spawn("modelsworker", [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "-Q", "interactive,batch,render",
                                          "-c", "1", "-n", f"models-load{os.getpid()}@%h", "--loglevel=WARNING"])
         self.start_gunicorn()
         return self

@@ -44,14 +44,16 @@ def test_compose_describes_the_production_layout():
     services = config["services"]
     cmd = {name: s["command"] if isinstance(s.get("command"), str) else " ".join(s.get("command") or [])
            for name, s in services.items()}
-    assert set(services) == {"web", "worker", "webworker", "redis", "postgres"}
+    assert set(services) == {"web", "interactive", "batch", "render", "webworker", "redis", "postgres"}
     for name, service in services.items():
         assert service["restart"] == "unless-stopped", name
         assert service["healthcheck"]["test"], name
     # The web image (site and web-queue worker) is built without the models; the model worker with them.
     assert services["web"]["build"]["target"] == services["webworker"]["build"]["target"] == "web"
-    assert services["worker"]["build"]["target"] == "worker"
-    assert "-Q models" in cmd["worker"] and "-Q web" in cmd["webworker"]
+    for work_class in ("interactive", "batch", "render"):  # each class on its own, scaled on its own
+        assert services[work_class]["build"]["target"] == "worker"
+        assert f"-Q {work_class} " in cmd[work_class] and work_class in " ".join(services[work_class]["healthcheck"]["test"])
+    assert "-Q web" in cmd["webworker"]
     web = services["web"]
     assert "migrate --noinput" in cmd["web"] and "gunicorn backend.wsgi" in cmd["web"]
     assert web["environment"]["DJANGO_SETTINGS_MODULE"] == "backend.settings_production"

@@ -27,9 +27,6 @@ def demo_service(tmp_path, settings, monkeypatch, django_user_model, client):
     if len(_defaults()) < 2:
         pytest.skip("the registry's default (demo) checkpoints are not installed in this checkout")
     settings.MEDIA_ROOT = tmp_path / "media"
-    from backend.generation import systems
-
-    systems._cache.update(at=0.0, value=None)
     rproc, url = start_redis(tmp_path)
     models = start_models_worker(url, None, tmp_path / "media", tmp_path / "models.log")
     web = start_web_worker(url, database_url(connection), tmp_path / "media", tmp_path / "web.log")

@@ -15,9 +15,6 @@ def dead_redis(tmp_path):
     old = backend_app.conf.broker_url, backend_app.conf.result_backend
     proc, url = start_redis(tmp_path)
     point_app_at(backend_app, url)
-    from backend.generation import systems
-
-    systems._cache.update(at=0.0, value=None)
     yield proc
     if proc.poll() is None:
         stop(proc, timeout=10)

@@ -43,9 +43,6 @@ def services(models, redis_gen, paths, settings, transactional_db, request):
     """Both workers up on the same Redis; the web worker on this test's database (queueing previews of what it
     stores only for tests marked ``previews``: renders are slow on a small box)."""
     settings.MEDIA_ROOT = paths["media"]
-    from backend.generation import systems
-
-    systems._cache.update(at=0.0, value=None)
     web = start_web_worker(redis_gen, database_url(connection), paths["media"], paths["logs"] / "web.log",
                            previews=request.node.get_closest_marker("previews") is not None)
     yield models
@@ -186,27 +183,35 @@ def test_sigkill_mid_batch_then_a_new_worker_completes_exactly_once(services, re
 def test_health_lists_queues_workers_and_their_checkpoints(services, client):
     body = client.get("/health/", HTTP_ACCEPT="application/json").json()
     assert body["status"] == "ok" and body["redis"]["ok"] and body["database"]["ok"]
-    (models_worker,) = body["workers"]["queues"]["models"]
-    assert {tiny_models.M2T, tiny_models.T2M} <= {c["name"] for c in models_worker["checkpoints"]}
-    assert len(body["workers"]["queues"]["web"]) == 1
+    for queue in ("interactive", "batch"):
+        (models_worker,) = body["workers"]["queues"][queue]
+        assert {tiny_models.M2T, tiny_models.T2M} <= {c["name"] for c in models_worker["checkpoints"]}
+    assert len(body["workers"]["queues"]["render"]) == len(body["workers"]["queues"]["web"]) == 1
+    assert set(body["redis"]["waiting"]) == {"interactive", "batch", "render", "web"}
     html = client.get("/health/").content.decode()
-    assert tiny_models.M2T in html and "Queue <code>web</code> (1 worker)" in html
+    assert tiny_models.M2T in html and "Queue <code>web</code> (storing results, aggregation): 1 worker" in html
 
 
-def test_a_demo_request_without_a_study_returns_playable_clips_and_captions(services, client):
+def test_a_request_without_a_study_is_stored_by_the_web_queue_and_polled(services, client):
+    """The demo's path: one message on the interactive queue, stored by the web queue, read by polling."""
     from backend.generation import jobs
 
-    job = jobs.start_request("worker.generate", tiny_models.T2M, ["a person walks forward"],
-                             {"n_samples": 2, "seed": 1})
+    job = jobs.start_request("demo.generate", {"texts": ["a person walks forward"], "n_samples": 2, "seed": 1,
+                                               "checkpoint": tiny_models.T2M})
+    assert job.queue == "interactive"
     last = wait_job(client, job)[-1]  # anyone holding the job id may poll it (the visitor is not logged in)
     assert last["state"] == "done", last
     (out,) = last["outputs"]
-    assert len(out["clips"]) == 2
-    r = client.get(out["clips"][0]["mclip"])
-    assert r.status_code == 200 and len(r.content) > 100
-    clip = MotionClip.objects.get(uid=out["clips"][0]["uid"])
-    job2 = jobs.start_request("worker.describe", tiny_models.M2T, [jobs.clip_input(clip)],
-                              {"method": "sample", "n_samples": 2, "seed": 0})
+    motions = out["texts"][0]["motions"]
+    assert len(motions) == 2 and all("joints" not in m for m in motions)  # stored as clips, not kept inline
+    clip = MotionClip.objects.get(uid=motions[0]["clip"])
+    from django.core.files.storage import default_storage
+
+    from backend.studies.clip_views import mclip_name
+
+    assert default_storage.exists(mclip_name(clip))  # encoded by the web queue: the player's request is a file read
+    job2 = jobs.start_request("demo.describe", {"joints_path": clip.joints.name, "checkpoint": tiny_models.M2T,
+                                                "n_samples": 2, "seed": 0})
     last = wait_job(client, job2)[-1]
     assert last["state"] == "done", last
-    assert last["outputs"][0]["caption"] and len(last["outputs"][0]["captions"]) == 2
+    assert last["outputs"][0]["beam"] and len(last["outputs"][0]["samples"]) == 2

@@ -37,11 +37,11 @@ def test_health_sees_the_database_redis_and_both_workers(stack):
         status, _, body = fetch(stack, "/health.json")
         report = json.loads(body)
         queues = report.get("workers", {}).get("queues", {})
-        if status == 200 and queues.get("web") and queues.get("models"):
+        if status == 200 and queues.get("web") and queues.get("batch") and queues.get("interactive"):
             break
         time.sleep(2)
     assert report["status"] == "ok" and report["database"]["vendor"] == "postgresql", report
-    assert report["workers"]["queues"]["web"] and report["workers"]["queues"]["models"], report
+    assert all(report["workers"]["queues"][q] for q in ("web", "interactive", "batch", "render")), report
 
 
 def test_rater_page_under_the_production_profile(stack):

@@ -1,5 +1,6 @@
-"""The README's run command, for real: scripts/run.sh brings up Redis, both Celery workers and gunicorn,
-seeds the example study, and a rater can open it."""
+"""The README's run command, for real: scripts/run.sh brings up Redis, a worker process per work class, the
+web worker and gunicorn, seeds the example study, registers the built-in systems, and then keeps serving; when
+one of its processes dies it stops the rest and exits non-zero, naming the process and its log."""
 import os
 import signal
 import subprocess
@@ -9,10 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from tests.services import free_port
+from tests.services import free_port, live_workers
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
+CLASSES = ("interactive", "batch", "render", "web")
 
 
 def _get(url: str) -> tuple[int, str]:
@@ -23,65 +25,88 @@ def _get(url: str) -> tuple[int, str]:
         return e.code, e.read().decode()
 
 
-def test_run_script_serves_seeded_study(tmp_path, redis_url):
+def _wait_for(predicate, seconds: float, log: Path, what: str):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(1)
+    raise AssertionError(f"{what} within {seconds:.0f} s; make run's log:\n{log.read_text()[-6000:]}")
+
+
+@pytest.fixture
+def make_run(tmp_path, redis_url):
+    """scripts/run.sh on a free port, a Redis database of its own (the suite's workers share the server and
+    must neither answer for make run's workers nor take its renders) and its logs under tmp_path."""
     port = free_port()
-    # A Redis database of its own: the suite's session workers share the server and must neither answer for
-    # make run's workers nor take the example study's preview renders.
     redis_url = redis_url.rsplit("/", 1)[0] + "/7"
     env = {**os.environ, "MOTIONEVAL_VAR": str(tmp_path), "REDIS_URL": redis_url, "CELERY_RESULT_BACKEND": redis_url,
-           "PORT": str(port)}
+           "PORT": str(port), "MOTIONEVAL_LOG_DIR": str(tmp_path / "logs")}
     env.pop("DATABASE_URL", None)
-    with open(tmp_path / "run.log", "w") as log:
-        proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+    log = tmp_path / "run.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     try:
-        deadline = time.time() + 240
-        status = None
-        while time.time() < deadline and proc.poll() is None:
-            try:
-                status, body = _get(f"http://127.0.0.1:{port}/r/demo-captions/")
-                break
-            except OSError:
-                time.sleep(1)
-        assert status == 200, (tmp_path / "run.log").read_text()[-3000:]
-        assert "MOST to the LEAST" in body or "consent" in body.lower()
-        # The README quotes the full rater link that make run prints.
-        assert f"raters of the example study: http://127.0.0.1:{port}/r/demo-captions/" in (tmp_path / "run.log").read_text()
-        login_status, _ = _get(f"http://127.0.0.1:{port}/accounts/login/")
-        assert login_status == 200
-        output = (tmp_path / "run.log").read_text()
-        assert "Researcher login: researcher /" in output
-        # Both Celery workers (models queue and web queue) answer on the platform's Redis.
-        from celery import Celery
-
-        from worker import celery_config
-
-        probe = Celery()
-        probe.conf.update({**celery_config.settings("models"), "broker_url": redis_url, "result_backend": redis_url})
-        names: set[str] = set()
-        deadline = time.monotonic() + 180  # the model worker imports torch first; a loaded CI box takes a while
-        while time.monotonic() < deadline and not {"models", "web"} <= names:
-            # Worker names carry the installation (models-motioneval@host), like its keys and exchanges.
-            names |= {name.split("@")[0].split("-")[0] for reply in probe.control.ping(timeout=1.0) for name in reply}
-        assert {"models", "web"} <= names, (tmp_path / "run.log").read_text()[-6000:]
-        # The model worker reports its checkpoints (a broadcast: a task could wait behind the example study's
-        # preview renders), and make run registered the built-in systems from that report.
-        replies = {}
-        for _ in range(120):
-            replies = {w: a for r in probe.control.broadcast("motioneval_checkpoints", reply=True, timeout=1.0)
-                       for w, a in r.items() if "checkpoints" in a}
-            if replies:
-                break
-        assert replies and all(isinstance(a["checkpoints"], list) for a in replies.values()), \
-            (tmp_path / "run.log").read_text()[-6000:]
-        for _ in range(120):
-            if "Built-in systems:" in (tmp_path / "run.log").read_text():
-                break
-            time.sleep(1)
-        assert "Built-in systems:" in (tmp_path / "run.log").read_text()
+        yield proc, port, redis_url, log
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _up(proc, port, redis_url, log):
+    """Wait until the rater page answers, every work class has its worker and the systems are registered."""
+    def serving():
+        assert proc.poll() is None, f"make run exited ({proc.returncode}):\n{log.read_text()[-6000:]}"
         try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+            return _get(f"http://127.0.0.1:{port}/r/demo-captions/")[0] == 200
+        except OSError:
+            return False
+
+    _wait_for(serving, 240, log, "the rater page did not answer")
+
+    def classes():
+        queues = {q for e in live_workers(redis_url).values() for q in e.get("queues", ())}
+        return set(CLASSES) <= queues
+
+    _wait_for(classes, 180, log, "not every work class had a live worker")  # the model workers import torch first
+    _wait_for(lambda: "Built-in systems:" in log.read_text(), 180, log, "the built-in systems were not registered")
+
+
+def test_run_script_serves_seeded_study_and_stays_up(make_run):
+    proc, port, redis_url, log = make_run
+    _up(proc, port, redis_url, log)
+    status, body = _get(f"http://127.0.0.1:{port}/r/demo-captions/")
+    assert "MOST to the LEAST" in body or "consent" in body.lower()
+    output = log.read_text()
+    # The README quotes the full rater link that make run prints.
+    assert f"raters of the example study: http://127.0.0.1:{port}/r/demo-captions/" in output
+    assert "Researcher login: researcher /" in output
+    assert _get(f"http://127.0.0.1:{port}/accounts/login/")[0] == 200
+    # The model workers list their checkpoints in the inventory (what the study page and the demo read).
+    models = [e for e in live_workers(redis_url).values() if {"interactive", "batch"} & set(e["queues"])]
+    assert models and all(e["checkpoints"] for e in models), models
+    # Registration is a one-off step: its end must not take the server down (it once did, 43 s after start).
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, f"make run exited ({proc.returncode}):\n{log.read_text()[-6000:]}"
+        assert _get(f"http://127.0.0.1:{port}/")[0] == 200
+        time.sleep(3)
+
+
+def test_a_dying_worker_stops_make_run_with_its_name(make_run):
+    proc, port, redis_url, log = make_run
+    _up(proc, port, redis_url, log)
+    (render,) = [e for e in live_workers(redis_url).values() if e["queues"] == ["render"]]
+    os.kill(render["pid"], signal.SIGKILL)  # the worker's main process: its pool child follows
+    proc.wait(timeout=60)
+    assert proc.returncode != 0
+    output = log.read_text()
+    assert "the render worker (log:" in output and "exited with status" in output, output[-3000:]
+    time.sleep(1)
+    with pytest.raises(OSError):  # everything else was stopped too
+        _get(f"http://127.0.0.1:{port}/")
