@@ -146,6 +146,10 @@ RATE_LIMITS = {
               "rate": os.environ.get("RATE_LIMIT_LOGIN", "10/5m"), "ip_rate": os.environ.get("RATE_LIMIT_LOGIN_IP", "30/5m")},
     "rater": {"paths": ["/r/"], "rate": os.environ.get("RATE_LIMIT_RATER", "120/m"),
               "ip_rate": os.environ.get("RATE_LIMIT_RATER_IP", "1200/m")},
+    # The demo page polls its request (the server never holds a poll open): a budget of its own, before "demo".
+    "demo-poll": {"paths": ["/demo/api/r/"], "methods": ["GET"], "json_paths": ["/demo/api/"],
+                  "rate": os.environ.get("RATE_LIMIT_DEMO_POLL", "600/m"),
+                  "ip_rate": os.environ.get("RATE_LIMIT_DEMO_POLL_IP", "3000/m")},
     "demo": {"paths": ["/demo/"], "json_paths": ["/demo/api/"], "rate": os.environ.get("RATE_LIMIT_DEMO", "60/m"),
              "ip_rate": os.environ.get("RATE_LIMIT_DEMO_IP", "300/m")},
 }

@@ -12,31 +12,38 @@ LIMITS = {"MOTIONEVAL_TASK_SOFT_LIMIT": "40", "MOTIONEVAL_TASK_HARD_LIMIT": "45"
 
 
 def models_env(ckpt_root: Path | None, media: Path, **extra) -> dict:
+    # Chunks of 8: a 32-item batch reports progress three times before it ends, so a test can catch it mid-batch
+    # (with one chunk per batch, PROGRESS lasted only between the last chunk and the result).
     env = {**LIMITS, "MEDIA_ROOT": str(media), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "PYOPENGL_PLATFORM": "egl", **extra}
+           "PYOPENGL_PLATFORM": "egl", "MOTIONEVAL_GENERATION_CHUNK": "8", "MOTIONEVAL_HEARTBEAT_SECONDS": "1", **extra}
     if ckpt_root is not None:  # else the worker's own default (the shipped demo models)
         env["MOTIONEVAL_CHECKPOINTS"] = str(ckpt_root)
     return env
 
 
-def start_models_worker(redis_url: str, ckpt_root: Path | None, media: Path, logfile: Path, name: str = "a", **extra):
+def start_models_worker(redis_url: str, ckpt_root: Path | None, media: Path, logfile: Path, name: str = "a",
+                        queues: str = MODEL_QUEUES, **extra):
+    """A model worker on ``queues`` (every model queue by default; one work class, as make run starts them)."""
     from worker.celery_app import app
 
-    return start_worker(app, "worker.celery_app", MODEL_QUEUES, redis_url, logfile,
-                        env=models_env(ckpt_root, media, **extra), ready=lambda a: _holds_checkpoints(a, name), name=name)
+    node = f"test-{'models' if queues == MODEL_QUEUES else queues.replace(',', '+')}{name}-"
+    ready = (lambda a: _holds_checkpoints(a, node)) if queues != "render" else \
+        (lambda a: any(w.startswith(node) for w in live_workers(a.conf.broker_url)))
+    return start_worker(app, "worker.celery_app", queues, redis_url, logfile,
+                        env=models_env(ckpt_root, media, **extra), ready=ready, name=name)
 
 
-def _holds_checkpoints(app, name: str) -> bool:
+def _holds_checkpoints(app, node: str) -> bool:
     """The worker lists its checkpoints in the worker inventory (its heartbeat; not a task, which would wait
     behind whatever the queue already holds)."""
-    return any(f"models{name}-" in worker and e.get("checkpoints") for worker, e in live_workers(app.conf.broker_url).items())
+    return any(worker.startswith(node) and e.get("checkpoints") for worker, e in live_workers(app.conf.broker_url).items())
 
 
 def start_web_worker(redis_url: str, db_url: str, media: Path, logfile: Path, previews: bool = False):
     from backend.celery import app
 
     return start_worker(app, "backend.celery", "web", redis_url, logfile,
-                        env={**LIMITS, "DATABASE_URL": db_url, "MEDIA_ROOT": str(media),
+                        env={**LIMITS, "MOTIONEVAL_HEARTBEAT_SECONDS": "1", "DATABASE_URL": db_url, "MEDIA_ROOT": str(media),
                              "MOTIONEVAL_PREVIEWS": "1" if previews else "0"},
                         ready=lambda a: any("test-web" in n for n in live_workers(a.conf.broker_url)))
 

@@ -45,7 +45,7 @@ def start_worker(app, app_module: str, queue: str, redis_url: str, logfile: Path
     """`celery -A <app_module> worker -Q <queue>` as a real process on `redis_url`; points `app` (the same
     Celery app, in this process) at that Redis and waits until the worker answers (`ready(app)` or a ping)."""
     env = {**os.environ, "REDIS_URL": redis_url, "CELERY_RESULT_BACKEND": redis_url, **(env or {})}
-    label = "models" if queue == MODEL_QUEUES else queue
+    label = "models" if queue == MODEL_QUEUES else queue.replace(",", "+")
     proc = subprocess.Popen(
         [sys.executable, "-m", "celery", "-A", app_module, "worker", "-Q", queue, "-c", "1",
          "-n", f"test-{label}{name}-{os.getpid()}@%h", "--loglevel=INFO", f"--logfile={logfile}"],

@@ -161,7 +161,7 @@ def test_sigkill_mid_batch_then_a_new_worker_completes_exactly_once(services, re
     deadline = time.time() + 120
     while time.time() < deadline:  # wait until the worker is inside a batch and has reported progress
         body = client.get(f"/generation/jobs/{job.uid}.json").json()
-        if any(b.get("celery_state") == "PROGRESS" for b in body["batches"]):
+        if any(b.get("celery_state") == "PROGRESS" and b["done"] < b["size"] for b in body["batches"]):
             break
         time.sleep(0.05)
     else:
