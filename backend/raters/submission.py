@@ -3,12 +3,15 @@ only helps):
 
 - a ranking is a permutation of exactly the displayed indices, or it is refused and nothing is stored;
 - a submission sooner than study.min_seconds after the task was first served (server clock, reloads do
-  not reset it) is stored as rejected_too_fast, leaves the results, and its item goes back to the pool;
+  not reset it) is stored as rejected_too_fast, leaves the results, and its item goes back to the pool
+  (the paper's rule); with study.show_submit_countdown the page shows when Submit becomes possible and an
+  earlier submission is refused like a malformed ranking: nothing stored, the task kept;
 - a task is counted once however often it is posted; an expired task is not counted;
 - attention checks mark a rater's work; after max_failed_checks failures the assignment ends;
 - with require_full_playback, a submission whose events show a clip not played through is refused.
 """
 import json
+import math
 from dataclasses import dataclass, field
 
 from backend.raters import clock
@@ -30,17 +33,55 @@ def clip_keys(study: Study, n: int) -> list[str]:
 
 @dataclass
 class Outcome:
-    """What happened to a submission. kind: invalid | playback | duplicate | expired (nothing stored),
-    too_fast | accepted | failed_check | quiz (stored)."""
+    """What happened to a submission. kind: invalid | playback | wait | duplicate | expired (nothing stored),
+    too_fast | accepted | failed_check | quiz (stored). `wait` (only with study.show_submit_countdown) carries
+    the seconds left in `wait_seconds`."""
 
     kind: str
     problems: list[str] = field(default_factory=list)
     message: str = ""
     seconds: float | None = None
+    wait_seconds: float | None = None
 
     @property
     def stored(self) -> bool:
         return self.kind in {"too_fast", "accepted", "failed_check", "quiz"}
+
+
+def timed(task: Task) -> bool:
+    """Whether the minimum time applies to the task (the qualification quiz is untimed)."""
+    return task.purpose != Task.Purpose.QUIZ
+
+
+def seconds_until_submit(task: Task, study: Study) -> float | None:
+    """With study.show_submit_countdown, how long until a submission of this task counts (0 when it may be
+    sent now); None when the page shows no countdown. A task never served (the researcher's preview) waits
+    the whole minimum."""
+    if not study.show_submit_countdown or not timed(task):
+        return None
+    if task.first_served_at is None:
+        return float(study.min_seconds)
+    return max(0.0, study.min_seconds - (clock.now() - task.first_served_at).total_seconds())
+
+
+def _took(seconds: float) -> str:
+    """Whole seconds, rounded down, so 19.6 s never reads as the 20 s it was short of."""
+    n = max(0, math.floor(seconds))
+    return f"{n} second{'s' if n != 1 else ''}"
+
+
+def too_fast_message(seconds: float, min_seconds: int) -> str:
+    return (f"Your last ranking was not counted: you submitted it {_took(seconds)} after the task was first shown, "
+            f"sooner than the {min_seconds} seconds this study requires for every task (rankings sent within "
+            f"{min_seconds} s of a task appearing are rejected automatically, as the rules said). That item went to "
+            f"another rater. Please take your time with this one.")
+
+
+def wait_message(seconds: float, min_seconds: int) -> str:
+    left = max(1, math.ceil(min_seconds - seconds))
+    return (f"Not sent yet: you submitted {_took(seconds)} after the task was first shown, and this study needs at "
+            f"least {min_seconds} seconds per task. Your ranking is kept; submit it again in {left} "
+            f"second{'s' if left != 1 else ''}.")
 
 
 def _reject_constant(name):
@@ -105,6 +146,11 @@ def submit(task: Task, ranking_text: str | None, events_raw: str | None) -> Outc
             return Outcome("playback", problems=problems)
 
     seconds = (now - task.first_served_at).total_seconds() if task.first_served_at else 0.0
+    if study.show_submit_countdown and timed(task) and seconds < study.min_seconds:
+        # The rater was shown when Submit becomes possible: an early one (no JavaScript, or a script) is
+        # refused and the task kept, instead of the paper's silent rejection.
+        return Outcome("wait", problems=[wait_message(seconds, study.min_seconds)], seconds=seconds,
+                       wait_seconds=study.min_seconds - seconds)
     ranked = [task.shown_order[i] for i in ranking]
     reason, kind, message = "", "accepted", ""
     status = ACCEPTED
@@ -112,10 +158,9 @@ def submit(task: Task, ranking_text: str | None, events_raw: str | None) -> Outc
         kind = "quiz"  # the quiz is untimed; it is scored when its last question is answered
     elif seconds < study.min_seconds:
         status, kind = Task.Status.REJECTED_TOO_FAST, "too_fast"
-        reason = f"Submitted {seconds:.0f} s after the task was first shown; the minimum is {study.min_seconds} s."
-        message = (f"Your last ranking came {seconds:.0f} seconds after the task was first shown, sooner than the "
-                   f"{study.min_seconds} seconds every task needs, so it was not counted and that item went to another "
-                   f"rater. Please take your time with this one.")
+        reason = (f"Submitted {math.floor(seconds)} s after the task was first shown; "
+                  f"the minimum is {study.min_seconds} s.")
+        message = too_fast_message(seconds, study.min_seconds)
     elif task.purpose == Task.Purpose.ATTENTION and not _distractor_loses(task, ranked):
         status, kind = Task.Status.FAILED_ATTENTION, "failed_check"
         reason = "A deliberately wrong candidate was ranked above the ground truth."

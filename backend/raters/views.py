@@ -4,6 +4,8 @@ the completion page, and the researchers' "preview as a rater" (which stores not
 The rules live in backend/raters/ (pool, assignments, submission, qualification); these views only translate
 between HTTP and them.
 """
+import math
+
 from django.contrib import messages
 from django.http import HttpResponseNotAllowed, JsonResponse
 from django.shortcuts import redirect, render
@@ -67,7 +69,11 @@ def rules(study: Study) -> list[tuple[str, str]]:
         (f"At least {study.min_seconds} seconds per task",
          (f"Answers submitted sooner than {study.min_seconds} seconds after a task first appeared are automatically rejected: "
          "they are not counted, the item goes to another rater, you are told, and you move on to the next task. "
-         "Reloading the page does not restart the timer.")),
+         "Reloading the page does not restart the timer.")
+         if not study.show_submit_countdown else
+         (f"Submit becomes possible {study.min_seconds} seconds after a task first appears; a countdown next to the "
+          "button shows when. An answer sent sooner is not saved and you can send it again. Reloading the page does "
+          "not restart the timer.")),
     ]
     if study.require_full_playback:
         out.append(("Play every motion to the end",
@@ -169,9 +175,11 @@ def next_task(request, slug):
 def _task_page(request, study, task, *, progress, problems=(), value="", status=200, preview=None):
     candidates = task.candidates_in_order()
     n = len(candidates)
+    wait = submission.seconds_until_submit(task, study)  # None: no countdown (the paper's rule)
     return render(request, "raters/task.html", {
         "study": study, "task": task, "item": task.item, "candidates": candidates, "n": n, "last": n - 1,
         "example": example(n), "progress": progress, "problems": problems, "value": value, "preview": preview,
+        "submit_wait": None if wait is None else {"ms": round(wait * 1000), "s": math.ceil(wait)},
         "is_caption_ranking": study.kind == Study.Kind.CAPTION_RANKING,
         "percent": round(100 * (progress["current"] - 1) / progress["total"]) if progress["total"] else 0,
     }, status=status)
@@ -196,7 +204,7 @@ def task(request, slug, task_id):
     if task.status != Task.Status.PENDING or mine.status != Assignment.Status.ACTIVE:
         expired = task.status == Task.Status.ABANDONED and mine.status == Assignment.Status.ACTIVE
         message = "That task had expired and went to another rater; here is a new one." if expired else ""
-        if message and not _wants_json(request):
+        if message and _shows_messages(request):
             messages.warning(request, message)
         if request.method == "POST":  # e.g. the same answer posted twice: counted once
             outcome = submission.Outcome("expired" if expired else "duplicate", message=message)
@@ -205,12 +213,12 @@ def task(request, slug, task_id):
 
     if request.method == "POST":
         outcome = submission.submit(task, request.POST.get("ranking"), request.POST.get("events"))
-        if outcome.kind in {"invalid", "playback"}:
+        if outcome.kind in REFUSED:
             task.refresh_from_db()
             page = _task_page(request, study, task, progress=assignments.progress(task), problems=outcome.problems,
                               value=request.POST.get("ranking", "")[:200], status=400)
             return _outcome_response(request, slug, outcome, page)
-        if outcome.message and not _wants_json(request):
+        if outcome.message and _shows_messages(request):
             messages.warning(request, outcome.message)
         return _outcome_response(request, slug, outcome, redirect("raters:next", slug=slug))
 
@@ -221,7 +229,9 @@ def task(request, slug, task_id):
 # A script or API client cannot read a refusal from a 302: every answer to a POST says what happened in
 # X-Submission-Outcome, and a client asking for JSON (Accept: application/json) gets that as the status.
 OUTCOME_STATUS = {"accepted": 200, "quiz": 200, "failed_check": 200, "duplicate": 200, "too_fast": 422,
-                  "invalid": 400, "playback": 400, "expired": 410}
+                  "invalid": 400, "playback": 400, "wait": 400, "expired": 410}
+# Refusals: nothing stored, the task page comes back with the problems (the rater corrects and resubmits).
+REFUSED = {"invalid", "playback", "wait"}
 
 
 def _wants_json(request) -> bool:
@@ -229,11 +239,19 @@ def _wants_json(request) -> bool:
     return "application/json" in accept and "text/html" not in accept
 
 
+def _shows_messages(request) -> bool:
+    """Whether the next page the browser shows should carry the outcome's message: every HTML answer, and the
+    ranking widget's JSON one (it sends X-Ranking-Widget and then opens `next` itself)."""
+    return not _wants_json(request) or request.headers.get("X-Ranking-Widget") == "1"
+
+
 def _outcome_response(request, slug, outcome, browser_response):
     if _wants_json(request):
-        response = JsonResponse({"outcome": outcome.kind, "stored": outcome.stored, "counted": outcome.kind == "accepted",
-                                 "message": outcome.message, "problems": outcome.problems,
-                                 "next": reverse("raters:next", args=[slug])}, status=OUTCOME_STATUS[outcome.kind])
+        body = {"outcome": outcome.kind, "stored": outcome.stored, "counted": outcome.kind == "accepted",
+                "message": outcome.message, "problems": outcome.problems, "next": reverse("raters:next", args=[slug])}
+        if outcome.wait_seconds is not None:  # "wait": how long until the submission counts
+            body["wait_seconds"] = round(outcome.wait_seconds, 3)
+        response = JsonResponse(body, status=OUTCOME_STATUS[outcome.kind])
     else:
         response = browser_response
     response["X-Submission-Outcome"] = outcome.kind

@@ -154,7 +154,7 @@ class StudyAdmin(StudyScopedAdmin, admin.ModelAdmin):
     fieldsets = [
         (None, {"fields": ["title", "slug", "kind", "owner", "status", "page", "instructions", "consent_text"]}),
         ("Design", {"fields": ["candidates_per_item", "ratings_per_item", "items_per_assignment", "min_seconds",
-                               "require_full_playback", "assignment_timeout_minutes", "seed"]}),
+                               "show_submit_countdown", "require_full_playback", "assignment_timeout_minutes", "seed"]}),
         ("Qualification", {"fields": ["requires_qualification", "quiz_size", "quiz_pass_fraction",
                                       "qualify_min_approval_rate", "qualify_min_approved_tasks"]}),
         ("Attention checks", {"fields": ["attention_check_rate", "max_failed_checks"]}),

@@ -14,7 +14,7 @@ PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}
 FIELDSETS = [
     ("Basics", ["kind", "title", "slug", "instructions", "consent_text"]),
     ("Design", ["candidates_per_item", "ratings_per_item", "items_per_assignment", "min_seconds",
-                "require_full_playback", "assignment_timeout_minutes", "seed"]),
+                "show_submit_countdown", "require_full_playback", "assignment_timeout_minutes", "seed"]),
     ("Qualification (“master” raters)", ["requires_qualification", "quiz_size", "quiz_pass_fraction",
                                         "qualify_min_approval_rate", "qualify_min_approved_tasks"]),
     ("Attention checks", ["attention_check_rate", "max_failed_checks"]),
@@ -50,6 +50,7 @@ class StudyForm(forms.ModelForm):
         labels = {
             "consent_text": "Consent text",
             "min_seconds": "Minimum seconds per item",
+            "show_submit_countdown": "Show raters when Submit becomes possible (a countdown to the minimum)",
             "assignment_timeout_minutes": "Assignment timeout (minutes)",
             "quiz_pass_fraction": "Quiz pass fraction",
             "qualify_min_approval_rate": "Or qualified by an approval rate of at least",
@@ -69,6 +70,9 @@ class StudyForm(forms.ModelForm):
             "qualify_min_approval_rate": "0–1; a rater with this approval record skips the quiz.",
             "attention_check_rate": "Share of tasks that are automatic attention checks, 0–1 (0 = none).",
             "invite_token": "In-house links carry ?invite=<token>. Empty: anyone with the link may take part.",
+            "show_submit_countdown": ("Off (the paper's rule): a ranking sent sooner is rejected and the rater is told why on "
+                                      "the next page. On: Submit waits for a countdown and an earlier submission is "
+                                      "refused, the task kept; the minimum then no longer screens out hasty raters."),
         }
 
     def __init__(self, *args, **kwargs):

@@ -105,6 +105,9 @@ class Study(models.Model):
     items_per_assignment = models.PositiveSmallIntegerField(default=5, validators=[MinValueValidator(1), MaxValueValidator(200)])
     min_seconds = models.PositiveSmallIntegerField(default=20, help_text="Submissions sooner than this after the task was first served are rejected.")
     require_full_playback = models.BooleanField(default=False, help_text="Every clip must have been played through once before Submit is accepted.")
+    show_submit_countdown = models.BooleanField(
+        default=False, help_text="Raters see when Submit becomes possible (a countdown to the minimum time) and an earlier "
+                                 "submission is refused and kept, not rejected. Off: the paper's silent rule (docs/platform.md).")
     assignment_timeout_minutes = models.PositiveIntegerField(default=60, help_text="Unfinished tasks return to the pool after this.")
 
     # Qualification ("master"): pass the quiz built from gold items, or an approval record.

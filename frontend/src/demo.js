@@ -3,6 +3,7 @@
 // Every text from the server or the visitor goes in through textContent, so HTML in a prompt stays inert.
 import css from "./player.css?inline";
 import { mountPlayers, installPageShortcuts } from "./controller.js";
+import { attachCounter, revealResult } from "./demo_ui.js";
 
 function injectStyle() {
   if (document.getElementById("motioneval-player-css")) return;
@@ -203,7 +204,10 @@ async function submit(form, statusBox, results, payload) {
     if (status >= 400 || status === 0) return showStatus(statusBox, null, data.error);
     const done = await follow(data, (d) => showStatus(statusBox, d));
     renderResult(results, done);
-    if (done.status === "done") history.replaceState(null, "", `#${done.uid}`);
+    if (done.status === "done") {
+      history.replaceState(null, "", `#${done.uid}`);
+      revealResult(results); // a new result lands below the form: bring it into view
+    }
   } finally {
     button.disabled = false;
   }
@@ -224,8 +228,8 @@ function setUpGenerate(form) {
   const results = document.getElementById(form.dataset.results);
   const prompt = form.querySelector("textarea[name=text]");
   const counter = form.querySelector(".demo-count");
-  const count = () => counter && (counter.textContent = `${prompt.value.length} / ${prompt.dataset.max} characters`);
-  prompt?.addEventListener("input", count);
+  const count = prompt && counter ? attachCounter(prompt, counter, form.querySelector(".demo-count-live")) : () => {};
+  count();
   for (const b of document.querySelectorAll("button.demo-example")) {
     b.addEventListener("click", () => { prompt.value = b.textContent; count(); prompt.focus(); });
   }

@@ -56,10 +56,27 @@ export function formatRanking(order) {
 const ORDINAL = ["1st", "2nd", "3rd"];
 const ordinal = (i) => ORDINAL[i] ?? `${i + 1}th`;
 
+// Touch: a finger on a card scrolls the page; it drags from the card's handle at once, or anywhere on the card
+// after resting LONG_PRESS_MS within LONG_PRESS_SLOP px (under Chrome's ~500 ms context-menu press).
+export const LONG_PRESS_MS = 400;
+export const LONG_PRESS_SLOP = 8;
+// Outcomes of a POST that leave the rater on the task: the server's problems are shown in place.
+const REFUSED = new Set(["invalid", "playback", "wait"]);
+
+/** The countdown line of a study with show_submit_countdown (msLeft: until Submit counts). */
+export function countdownText(msLeft, minSeconds) {
+  if (msLeft <= 0) return "You can submit now.";
+  const s = Math.ceil(msLeft / 1000);
+  return `This study needs at least ${minSeconds} seconds per task: you can submit in ${s} second${s === 1 ? "" : "s"}.`;
+}
+
 export class RankingWidget {
-  constructor(form, recorder = pageRecorder()) {
+  constructor(form, recorder = pageRecorder(), { now = () => performance.now(), fetch: fetchFn, navigate } = {}) {
     this.form = form;
     this.recorder = recorder;
+    this.now = now;
+    this.fetch = fetchFn ?? ((...args) => globalThis.fetch(...args));
+    this.navigate = navigate ?? ((url) => form.ownerDocument.location.assign(url));
     this.n = Number(form.dataset.n) || form.querySelectorAll("li[data-index]").length;
     this.items = [...form.querySelectorAll("li[data-index]")];
     this.list = this.items[0]?.parentElement;
@@ -82,12 +99,25 @@ export class RankingWidget {
     this.list?.classList.add("rk-list");
     this.grabbed = null;
     this.drag = null;
+    // Places (1st, 2nd, …) are shown only once the rater has placed a candidate (or the page came back with one).
+    this.placed = false;
     for (const li of this.items) {
       li.tabIndex = 0;
       li.classList.add("rk-item");
       li.setAttribute("aria-roledescription", "sortable item");
+      if (!li.querySelector(".rk-handle")) {
+        const handle = li.ownerDocument.createElement("span");
+        handle.className = "rk-handle";
+        handle.title = "Drag to move";
+        handle.setAttribute("aria-hidden", "true");
+        li.append(handle);
+      }
       li.addEventListener("keydown", (e) => this.onKey(e, li));
       li.addEventListener("pointerdown", (e) => this.onPointerDown(e, li));
+      // Registered up front and not passive, so that once a long press has started a drag the finger's moves
+      // can be kept from scrolling the page (Chrome decides at touchstart whether touchmove may be cancelled).
+      li.addEventListener("touchmove", (e) => { if (this.drag?.touch && e.cancelable) e.preventDefault(); }, { passive: false });
+      li.addEventListener("contextmenu", (e) => { if (this.drag || this.press) e.preventDefault(); });
       // motion ranking: point at the motion this item stands for
       for (const [on, off] of [["focus", "blur"], ["pointerenter", "pointerleave"]]) {
         li.addEventListener(on, () => this.highlight(li.dataset.index, true));
@@ -95,7 +125,10 @@ export class RankingWidget {
       }
     }
     this.field?.addEventListener("input", () => this.onTyped());
-    form.addEventListener("submit", () => this.writeEvents());
+    this.submitButton = form.querySelector('button[type="submit"], input[type="submit"]');
+    this.fetchSubmit = form.hasAttribute("data-submit-fetch") && (!!fetchFn || typeof globalThis.fetch === "function");
+    this.sending = false;
+    form.addEventListener("submit", (e) => this.onSubmit(e));
     form.addEventListener("formdata", (e) => e.formData.set("events", JSON.stringify(this.recorder)));
     let pending = null;
     recorder.onChange(() => {
@@ -108,6 +141,7 @@ export class RankingWidget {
     else if (serverErrors) this.reorderFrom(this.field.value);
     this.renumber();
     this.writeEvents();
+    this.startCountdown(form.querySelector("[data-wait-ms]"));
     if (serverErrors && this.field) {
       // A refused ranking: the field (described by the errors) gets the focus, in view.
       this.field.focus({ preventScroll: true });
@@ -120,6 +154,7 @@ export class RankingWidget {
     const parsed = parseRanking(text, this.n);
     if (parsed.order) {
       for (const k of parsed.order) this.list.appendChild(this.items.find((li) => Number(li.dataset.index) === k));
+      this.placed = true;
       this.renumber();
     }
     return parsed;
@@ -150,7 +185,8 @@ export class RankingWidget {
 
   renumber() {
     this.list?.querySelectorAll(":scope > li[data-index]").forEach((li, i) => {
-      li.dataset.rank = ordinal(i);
+      if (this.placed) li.dataset.rank = ordinal(i);
+      else delete li.dataset.rank;
     });
   }
 
@@ -166,6 +202,7 @@ export class RankingWidget {
       this.field.dispatchEvent(new Event("change", { bubbles: true }));
     }
     this.showErrors([]);
+    this.placed = true;
     this.renumber();
     this.recorder.rankingChanged(input, value);
     this.writeEvents();
@@ -229,13 +266,52 @@ export class RankingWidget {
 
   onPointerDown(e, li) {
     if (e.button !== 0 || e.target.closest("a, button, input, select, textarea, video")) return;
+    if (this.drag || this.press) return;
+    if (e.pointerType === "touch" && !e.target.closest(".rk-handle")) {
+      this.awaitLongPress(e, li); // the page may be scrolling: a drag only after the finger rests
+      return;
+    }
     e.preventDefault();
-    li.focus();
+    this.startDrag(li, { touch: e.pointerType === "touch", pointerId: e.pointerId });
+  }
+
+  /** A finger down on a card (not on its handle): drag after LONG_PRESS_MS at rest; moving first scrolls. */
+  awaitLongPress(e, li) {
+    const doc = li.ownerDocument;
+    const x0 = e.clientX, y0 = e.clientY, id = e.pointerId;
+    const end = () => {
+      clearTimeout(this.press.timer);
+      doc.removeEventListener("pointermove", onMove);
+      doc.removeEventListener("pointerup", end);
+      doc.removeEventListener("pointercancel", end);
+      li.classList.remove("rk-pressing");
+      this.press = null;
+    };
+    const onMove = (ev) => {
+      if (ev.pointerId === id && Math.hypot(ev.clientX - x0, ev.clientY - y0) > LONG_PRESS_SLOP) end();
+    };
+    li.classList.add("rk-pressing");
+    this.press = {
+      timer: setTimeout(() => {
+        end();
+        this.startDrag(li, { touch: true, pointerId: id });
+        globalThis.navigator?.vibrate?.(15);
+      }, LONG_PRESS_MS),
+    };
+    doc.addEventListener("pointermove", onMove);
+    doc.addEventListener("pointerup", end);
+    doc.addEventListener("pointercancel", end);
+  }
+
+  startDrag(li, { touch = false, pointerId = undefined } = {}) {
+    li.focus({ preventScroll: true });
     li.classList.add("rk-dragging");
     // listen on the document: moving the item in the DOM would drop a pointer capture on it
     const doc = li.ownerDocument;
     const start = this.order().join(",");
+    const mine = (ev) => pointerId === undefined || ev.pointerId === undefined || ev.pointerId === pointerId;
     const onMove = (ev) => {
+      if (!mine(ev)) return;
       const others = [...this.list.querySelectorAll(":scope > li[data-index]")].filter((x) => x !== li);
       const before = others.find((x) => {
         const r = x.getBoundingClientRect();
@@ -247,15 +323,123 @@ export class RankingWidget {
         this.list.appendChild(li);
       }
     };
-    const onUp = () => {
+    const onUp = (ev) => {
+      if (!mine(ev)) return;
       doc.removeEventListener("pointermove", onMove);
       doc.removeEventListener("pointerup", onUp);
       doc.removeEventListener("pointercancel", onUp);
       li.classList.remove("rk-dragging");
+      this.drag = null;
       if (this.order().join(",") !== start) this.commit("drag");
     };
+    this.drag = { li, touch };
     doc.addEventListener("pointermove", onMove);
     doc.addEventListener("pointerup", onUp);
     doc.addEventListener("pointercancel", onUp);
+  }
+
+  // ---- submitting
+
+  onSubmit(e) {
+    this.writeEvents();
+    if (this.waiting()) {
+      // The study shows when Submit becomes possible: not yet.
+      e.preventDefault();
+      this.status.textContent = countdownText(this.readyAt - this.now(), this.minSeconds);
+      return;
+    }
+    if (!this.fetchSubmit) return;
+    e.preventDefault();
+    this.send();
+  }
+
+  /** POST the form with fetch. A refusal is shown in place (the player plays on, the page stays where the rater
+   * is); any other outcome opens the next page, which carries the server's message. Without a usable answer
+   * the plain form is posted instead. */
+  async send() {
+    if (this.sending) return;
+    this.sending = true;
+    this.form.setAttribute("aria-busy", "true");
+    const body = new FormData(this.form); // fires "formdata": the events are current
+    let data = null;
+    try {
+      const resp = await this.fetch(this.form.action || this.form.ownerDocument.location.href, {
+        method: "POST", body, credentials: "same-origin",
+        headers: { Accept: "application/json", "X-Ranking-Widget": "1" },
+      });
+      if ((resp.headers.get("Content-Type") || "").includes("application/json")) data = await resp.json();
+    } catch {
+      data = null;
+    } finally {
+      this.sending = false;
+      this.form.removeAttribute("aria-busy");
+    }
+    if (!data?.outcome) {
+      HTMLFormElement.prototype.submit.call(this.form); // the no-JavaScript path: the server answers with a page
+      return;
+    }
+    if (REFUSED.has(data.outcome)) {
+      this.showRefusal(data.problems || []);
+      if (data.wait_seconds) this.startCountdown(this.form.querySelector("[data-wait-ms]"), data.wait_seconds * 1000);
+      return;
+    }
+    this.navigate(data.next);
+  }
+
+  /** The server's problems under the field, as the refused page shows them: read once with the focused field. */
+  showRefusal(problems) {
+    const doc = this.form.ownerDocument;
+    const lead = doc.createElement("p");
+    const strong = doc.createElement("strong");
+    strong.textContent = "Your answer was not saved:";
+    lead.append(strong);
+    const ul = doc.createElement("ul");
+    for (const p of problems) {
+      const li = doc.createElement("li");
+      li.textContent = p;
+      ul.append(li);
+    }
+    // Quiet while filling it: the focused field's description reads it, once.
+    this.errors.setAttribute("aria-live", "off");
+    this.errors.replaceChildren(lead, ul);
+    this.errors.dataset.serverErrors = String(problems.length);
+    if (this.field) {
+      this.field.setAttribute("aria-invalid", "true");
+      const described = (this.field.getAttribute("aria-describedby") || "").split(/\s+/).filter((x) => x && x !== "ranking-errors");
+      this.field.setAttribute("aria-describedby", ["ranking-errors", ...described].join(" "));
+      this.field.focus({ preventScroll: true });
+      const r = this.field.getBoundingClientRect();
+      const below = this.errors.getBoundingClientRect().bottom;
+      const h = doc.defaultView?.innerHeight ?? 0;
+      if (h && (r.top < 0 || below > h)) this.field.scrollIntoView({ block: "nearest" });
+    }
+    if (!doc.title.startsWith("Not saved: ")) doc.title = `Not saved: ${doc.title}`;
+    setTimeout(() => this.errors.setAttribute("aria-live", "polite"), 0);
+  }
+
+  // ---- the optional countdown to the minimum time
+
+  waiting() {
+    return this.readyAt !== undefined && this.now() < this.readyAt;
+  }
+
+  startCountdown(box, ms = Number(box?.dataset.waitMs)) {
+    if (!box || !(ms >= 0)) return;
+    clearTimeout(this.countdownTimer);
+    this.countdownBox = box;
+    this.minSeconds = Number(box.dataset.minSeconds);
+    this.readyAt = this.now() + ms;
+    const tick = () => {
+      const left = this.readyAt - this.now();
+      box.textContent = countdownText(left, this.minSeconds);
+      if (left > 0) {
+        this.submitButton?.setAttribute("aria-disabled", "true");
+        this.countdownTimer = setTimeout(tick, left % 1000 || 1000);
+      } else if (this.submitButton?.hasAttribute("aria-disabled")) {
+        this.submitButton.removeAttribute("aria-disabled");
+        this.status.textContent = "You can submit now.";
+      }
+    };
+    tick();
   }
 }

@@ -83,14 +83,25 @@ class Walk:
 
     def submit(self, name, ranking):
         self.page.fill("input[name=ranking]", ranking)
+        before = self.page.url
         with self.page.expect_response(lambda r: r.request.method == "POST") as posted:
             self.page.get_by_role("button", name="Submit").click()
-        self.page.wait_for_load_state()
         response = posted.value
-        if 300 <= response.status < 400:  # a redirect: the page shown is the next GET
+        if "application/json" in response.headers.get("content-type", ""):  # the ranking widget's fetch
+            if response.headers.get("x-submission-outcome") in ("invalid", "playback", "wait"):
+                # Refused in place; vnu checks the page the server sends for the same refusal without JavaScript.
+                self.page.wait_for_function("() => document.querySelector('#ranking-errors li')")
+                html = self.page.evaluate("""() => fetch(location.href, {method: 'POST',
+                    body: new FormData(document.querySelector('form[data-ranking-form]'))}).then(r => r.text())""")
+            else:  # the widget opens the next page
+                self.page.wait_for_function("u => location.href !== u", arg=before)
+                self.page.wait_for_load_state("networkidle")
+                html = self.page.evaluate("fetch(location.href).then(r => r.text())")
+        elif 300 <= response.status < 400:  # a redirect: the page shown is the next GET
             self.page.wait_for_load_state("networkidle")
             html = self.page.evaluate("fetch(location.href).then(r => r.text())")
         else:
+            self.page.wait_for_load_state()
             html = response.text()
         self.keep(name, html)
 
@@ -128,6 +139,14 @@ def test_every_page_and_state_is_accessible_and_valid(page, live_server, product
     with page.expect_navigation():
         page.get_by_role("button", name="I agree, start").click()
     walk.keep("rater_task_motion", page.evaluate("fetch(location.href).then(r => r.text())"))
+    # --- rater: a study that shows when Submit becomes possible (the countdown, Submit held)
+    make_study(slug="cnt", n_items=1, items_per_assignment=1, ratings_per_item=1, invite_token="inv",
+               show_submit_countdown=True, min_seconds=600)
+    walk.visit("rater_start_countdown", "/r/cnt/?invite=inv")
+    with page.expect_navigation():
+        page.get_by_role("button", name="I agree, start").click()
+    expect(page.get_by_role("button", name="Submit")).to_have_attribute("aria-disabled", "true")
+    walk.keep("rater_task_countdown", page.evaluate("fetch(location.href).then(r => r.text())"))
     walk.visit("rater_problem", "/r/cap/?invite=wrong", expect_status=403)
     # --- researcher
     walk.visit("login", "/accounts/login/")

@@ -125,3 +125,113 @@ def test_html_in_a_prompt_stays_inert(page, live_server, demo_backend):
     page.get_by_role("button", name="Generate").click()
     expect(page.locator(".demo-prompt-text")).to_contain_text("<img src=x", timeout=60_000)
     assert page.evaluate("window.__pwned") is None
+
+
+# ---------------------------------------------------------------- issue 18: layout and feedback (no model worker needed)
+
+PHONE = {"viewport": {"width": 390, "height": 844}, "has_touch": True, "is_mobile": True}
+
+
+def fake_token_gallery(n_codes=24):
+    """A finished token gallery, as the worker would have stored it (usage counts and decoded segments)."""
+    from django.conf import settings
+    from django.core.files.base import ContentFile
+    from django.core.files.storage import default_storage
+
+    from backend.demo import jobs, tokens
+    from backend.demo.models import DemoRequest
+    from worker.render.synthetic import walking_figure
+
+    params = {"checkpoint": settings.DEMO_T2M_CHECKPOINT, "corpus_clips": 300}
+    usage = [100 - 4 * i if i < 20 else 0 for i in range(n_codes)]  # the top token: 100 of 1,240 uses, "8.06 %"
+    req = DemoRequest.objects.create(
+        kind=DemoRequest.Kind.TOKENS, key=jobs.request_key(DemoRequest.Kind.TOKENS, params), params=params,
+        visitor="test", status=DemoRequest.Status.DONE,
+        result={"checkpoint": params["checkpoint"], "n_codes": n_codes, "unit": 4, "fps": 20, "skeleton": "humanml3d",
+                "usage": usage, "corpus_clips": 300})
+    segments = np.stack([walking_figure("humanml3d", 4, speed=0.5 + 0.01 * i) for i in range(n_codes)])
+    buf = io.BytesIO()
+    np.save(buf, segments.astype(np.float32), allow_pickle=False)
+    default_storage.save(tokens.segments_name(req), ContentFile(buf.getvalue()))
+    return req
+
+
+@pytest.fixture
+def own_media(settings, tmp_path):
+    settings.MEDIA_ROOT = tmp_path / "media"
+    return settings.MEDIA_ROOT
+
+
+def test_token_cards_hold_their_players_and_usage_stays_on_one_line(page, live_server, own_media):
+    fake_token_gallery()
+    page.set_viewport_size({"width": 1280, "height": 800})
+    page.goto(f"{live_server.url}/demo/tokens/")
+    cards = page.locator(".token")
+    expect(cards).to_have_count(12)
+    page.wait_for_function(READY, arg=12, timeout=60_000)
+    boxes = cards.evaluate_all("""cards => cards.map(card => {
+        const c = card.getBoundingClientRect(), p = card.querySelector('.motion-player').getBoundingClientRect();
+        const share = card.querySelector('.token-share');
+        return {card: [c.left, c.right], player: [p.left, p.right],
+                shareLines: share ? share.getClientRects().length : 0, text: card.querySelector('figcaption').textContent};
+    })""")
+    for b in boxes:
+        assert b["card"][0] <= b["player"][0] and b["player"][1] <= b["card"][1], b  # the player inside its card
+        assert b["player"][1] - b["player"][0] >= 160, b
+        assert b["shareLines"] == 1, b  # "(8.06 %)" never breaks before the "%"
+    assert "(8.06\u00a0%)" in boxes[0]["text"]
+    assert page.evaluate("document.documentElement.scrollWidth") <= 1280
+
+
+def fake_generate_result(live_server):
+    motion = {"uid": "00000000-0000-0000-0000-00000000000a", "text": "", "n_frames": 40, "fps": 20, "duration_s": 2.0,
+              "skeleton": "humanml3d",
+              "player": {"data-clip-url": "/clips/00000000-0000-0000-0000-00000000000a.mclip",
+                         "data-skeleton": "humanml3d", "data-fps": "20", "data-preview": "none"},
+              "downloads": {k: "/demo/none" for k in ("npy", "features", "bvh", "mp4", "gif")},
+              "previews": {"status": "/demo/none", "render": "/demo/none", "mp4": False, "gif": False},
+              "describe": "/demo/api/describe"}
+    return {"uid": "00000000-0000-0000-0000-0000000000aa", "kind": "generate", "status": "done", "params": {},
+            "notices": [], "error": "", "url": "/demo/r/00000000-0000-0000-0000-0000000000aa/", "poll": "/demo/none",
+            "queue_position": 0, "progress": {}, "waiting_message": "",
+            "texts": [{"text": "a person waves", "motions": [motion, dict(motion, uid=motion["uid"][:-1] + "b")]}]}
+
+
+def test_a_new_result_is_brought_into_view_and_an_over_long_prompt_is_flagged(page, live_server, own_media):
+    page.set_viewport_size({"width": 1280, "height": 800})
+    page.route("**/demo/api/health", lambda route: route.fulfill(json={"workers_up": True, "checkpoints": {}}))
+    page.route("**/demo/api/generate", lambda route: route.fulfill(json=fake_generate_result(live_server)))
+    page.goto(f"{live_server.url}/demo/")
+    results = page.locator("#t2m-results")
+    assert results.bounding_box()["y"] > 600  # the result lands low on the page, below the form
+
+    # The counter warns, visibly and for screen readers, when the prompt is longer than the demo takes.
+    page.fill("#prompt", "x" * 2000)
+    counter = page.locator(".demo-count")
+    expect(counter).to_have_text("2000 / 300 characters: 1700 over the limit")
+    assert counter.evaluate("el => getComputedStyle(el).color") == "rgb(179, 38, 30)"
+    expect(page.locator("#prompt")).to_have_attribute("aria-invalid", "true")
+    assert "prompt-count" in page.get_attribute("#prompt", "aria-describedby")
+    expect(page.locator(".demo-count-live")).to_contain_text("1700 characters over the 300-character limit")
+    page.fill("#prompt", "a person waves")
+    expect(counter).to_have_text("14 / 300 characters")
+    expect(page.locator("#prompt")).not_to_have_attribute("aria-invalid", "true")
+
+    expect(page.get_by_text("Ctrl+Enter in the text box also generates.")).to_be_visible()  # a keyboard
+    page.get_by_role("button", name="Generate").click()
+    expect(results.locator(".demo-card")).to_have_count(2)
+    expect(results.locator(".demo-prompt")).to_be_in_viewport()
+    expect(results.locator(".demo-card").first).to_be_in_viewport(ratio=1)
+    assert page.evaluate("window.scrollY") > 0
+
+
+def test_on_a_phone_the_demo_hides_the_keyboard_shortcut(browser, browser_context_args, live_server, own_media):
+    context = browser.new_context(**{**browser_context_args, **PHONE})
+    try:
+        page = context.new_page()
+        page.route("**/demo/api/health", lambda route: route.fulfill(json={"workers_up": True, "checkpoints": {}}))
+        page.goto(f"{live_server.url}/demo/")
+        expect(page.get_by_role("button", name="Generate")).to_be_visible()
+        expect(page.get_by_text("Ctrl+Enter in the text box also generates.")).to_be_hidden()
+    finally:
+        context.close()

@@ -75,7 +75,9 @@ def test_consent_qualification_three_tasks_and_completion(page, live_server, stu
     first = current_task(page)
     clock.advance(5)
     submit(page, "2,1,3,4,5,0")
-    expect(page.get_by_text("sooner than the 20 seconds every task needs", exact=False)).to_be_visible()
+    # The message says how long the rater took and what the rule is.
+    expect(page.get_by_text("after the task was first shown, sooner than the 20 seconds this study requires",
+                            exact=False)).to_be_visible()
     expect(page.get_by_text("Task 2 of 3")).to_be_visible()
     screenshot("rater_too_fast")
     first.refresh_from_db()

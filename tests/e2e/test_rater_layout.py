@@ -179,3 +179,167 @@ def test_without_webgl_the_served_preview_plays_with_its_poster(browser_type, br
         assert any("still being made" in notes.nth(i).inner_text() for i in range(notes.count()))
     finally:
         browser.close()
+
+
+# ---------------------------------------------------------------- issue 18: phones, keyboard, refusals, the countdown
+
+PHONE = {"viewport": {"width": 390, "height": 844}, "has_touch": True, "is_mobile": True, "device_scale_factor": 2}
+
+
+@pytest.fixture
+def phone(browser, browser_context_args):
+    context = browser.new_context(**{**browser_context_args, **PHONE})
+    yield context.new_page()
+    context.close()
+
+
+def touch_gesture(page, points, hold_ms=0, step_ms=20):
+    """A finger through the browser's own input pipeline (touch-action, scrolling and pointer events as on a
+    phone): down at points[0], optionally resting hold_ms, moving through the rest, lifted at the last."""
+    cdp = page.context.new_cdp_session(page)
+    try:
+        def send(kind, pts):
+            cdp.send("Input.dispatchTouchEvent", {"type": kind, "touchPoints": [{"x": x, "y": y} for x, y in pts]})
+
+        send("touchStart", points[:1])
+        if hold_ms:
+            page.wait_for_timeout(hold_ms)
+        for p in points[1:]:
+            send("touchMove", [p])
+            page.wait_for_timeout(step_ms)
+        send("touchEnd", [])
+        page.wait_for_timeout(300)
+    finally:
+        cdp.detach()
+
+
+def steps(x, y0, y1, n=12):
+    return [(x, y0 + (y1 - y0) * i / n) for i in range(n + 1)]
+
+
+def centre(locator):
+    b = locator.bounding_box()
+    return b["x"] + b["width"] / 2, b["y"] + b["height"] / 2
+
+
+ORDER = "() => [...document.querySelectorAll('li[data-index]')].map(li => li.dataset.index).join(',')"
+
+
+def test_on_a_phone_a_swipe_over_a_caption_scrolls_and_the_handle_or_a_long_press_drags(phone, live_server, media):
+    make_study(slug="cap", n_items=2, items_per_assignment=2, ratings_per_item=1, invite_token="inv")
+    page = phone
+    start(page, live_server.url, "cap")
+    page.wait_for_function(SETTLED.format(n=1), timeout=30_000)
+    assert page.get_attribute("#ranking", "inputmode") == "text"  # a keyboard with a space bar and a comma
+    first = page.locator("li[data-index]").first
+    first.evaluate("el => window.scrollTo(0, window.scrollY + el.getBoundingClientRect().top - 560)")
+    page.wait_for_timeout(200)
+    before = page.evaluate("window.scrollY")
+    x, y = centre(first.locator(".text"))
+    assert 500 < y < 844
+    touch_gesture(page, steps(x - 60, y, y - 300))  # a vertical swipe starting on the caption's text
+    assert page.evaluate("window.scrollY") > before + 100, "the page did not scroll"
+    assert page.input_value("#ranking") == "" and page.evaluate(ORDER) == "0,1,2,3,4,5"
+    assert page.locator("li[data-rank]").count() == 0
+
+    # The handle (a finger-sized strip at the card's right edge) drags at once.
+    first.scroll_into_view_if_needed()
+    handle = first.locator(".rk-handle")
+    expect(handle).to_be_visible()
+    assert handle.bounding_box()["width"] >= 44
+    hx, hy = centre(handle)
+    third = page.locator("li[data-index]").nth(2)
+    ty = third.bounding_box()["y"] + third.bounding_box()["height"] * 0.75
+    touch_gesture(page, steps(hx, hy, ty))
+    assert page.evaluate(ORDER) == "1,2,0,3,4,5"
+    assert page.input_value("#ranking") == "1,2,0,3,4,5"
+    expect(page.locator("li[data-index]").first).to_have_attribute("data-rank", "1st")
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOTS / "rater_task_touch.png"))  # this context's page, not the fixture's
+    if UPDATE_DOCS:
+        shutil.copyfile(SCREENSHOTS / "rater_task_touch.png", DOCS_IMG / "rater_task_touch.png")
+
+    # A long press on the text drags too.
+    item = page.locator('li[data-index="5"]')
+    item.scroll_into_view_if_needed()
+    x, y = centre(item.locator(".text"))
+    top = page.locator("li[data-index]").first.bounding_box()["y"]
+    touch_gesture(page, [(x, y), *steps(x, y, top + 2)], hold_ms=700)
+    assert page.evaluate(ORDER).startswith("5,")
+    assert page.input_value("#ranking").startswith("5,")
+
+
+def test_places_show_once_placed_and_a_skip_link_leads_the_keyboard_to_the_candidates(page, live_server, media):
+    make_study(slug="cap", n_items=2, items_per_assignment=2, ratings_per_item=1, invite_token="inv")
+    page.set_viewport_size({"width": 1280, "height": 800})
+    start(page, live_server.url, "cap")
+    page.wait_for_function(SETTLED.format(n=1), timeout=30_000)
+    before = "el => getComputedStyle(el, '::before').content"
+    assert page.locator("li[data-index]").first.evaluate(before) in ("none", "normal", '""')  # no ranking yet
+    page.evaluate("document.activeElement && document.activeElement.blur()")
+    presses = []
+    for _ in range(4):
+        page.keyboard.press("Tab")
+        presses.append(page.evaluate("document.activeElement.textContent.trim().slice(0, 40)"))
+        if page.evaluate("document.activeElement.textContent.trim()") == "Skip to the ranking":
+            break
+    assert presses[-1] == "Skip to the ranking", presses
+    expect(page.locator("a.skip-link", has_text="Skip to the ranking")).to_be_in_viewport()
+    page.keyboard.press("Enter")
+    page.keyboard.press("Tab")
+    assert page.evaluate("document.activeElement.dataset.index") == "0"  # the first candidate, past the player
+    assert len(presses) <= 2
+    page.keyboard.press("Alt+ArrowDown")
+    assert page.locator("li[data-index]").first.evaluate(before) == '"1st"'
+    assert page.input_value("#ranking") == "1,0,2,3,4,5"
+
+
+def test_a_refused_ranking_keeps_the_player_and_the_place(page, live_server, media):
+    make_study(slug="cap", n_items=2, items_per_assignment=2, ratings_per_item=1, invite_token="inv")
+    page.set_viewport_size({"width": 1280, "height": 800})
+    start(page, live_server.url, "cap")
+    page.wait_for_function(SETTLED.format(n=1), timeout=30_000)
+    page.evaluate("window.__samePage = true")
+    page.wait_for_function("() => window.__motionPlayers[0].frame > 5", timeout=15_000)
+    page.fill("#ranking", "2,1,3,3")
+    with page.expect_response(lambda r: r.request.method == "POST") as posted:
+        page.get_by_role("button", name="Submit").click()
+    assert posted.value.status == 400
+    errors = page.locator("#ranking-errors")
+    expect(errors).to_contain_text("Your answer was not saved")
+    expect(errors).to_contain_text("3 is listed twice.")
+    assert page.evaluate("window.__samePage") is True  # no reload: the animation plays on
+    assert page.evaluate("window.__motionPlayers[0].playing")
+    expect(page.locator("h1")).to_be_in_viewport()  # the task heading stays where it was
+    assert page.evaluate("document.activeElement.id") == "ranking"
+    assert page.get_attribute("#ranking", "aria-invalid") == "true"
+    assert page.get_attribute("#ranking", "aria-describedby").split()[0] == "ranking-errors"
+    assert page.locator("[role=alert]").count() == 0
+    assert page.title().startswith("Not saved:")
+    clock.advance(30)
+    page.fill("#ranking", "5 4 3 2 1 0")
+    page.get_by_role("button", name="Submit").click()
+    expect(page.get_by_text("Task 2 of 2")).to_be_visible()
+
+
+def test_the_optional_countdown_shows_when_submit_becomes_possible(page, live_server, media):
+    make_study(slug="cap", n_items=2, items_per_assignment=2, ratings_per_item=1, invite_token="inv", min_seconds=8,
+               show_submit_countdown=True)
+    page.set_viewport_size({"width": 1280, "height": 800})
+    posts = []
+    page.on("request", lambda r: posts.append(r.url) if r.method == "POST" else None)
+    start(page, live_server.url, "cap")
+    posts.clear()
+    button = page.get_by_role("button", name="Submit")
+    expect(button).to_have_attribute("aria-disabled", "true")
+    expect(page.locator("#submit-wait")).to_contain_text(re.compile(r"you can submit in [1-8] seconds?"))
+    page.fill("#ranking", "0,1,2,3,4,5")
+    page.press("#ranking", "Enter")  # Playwright's click would wait for the button to become enabled
+    button.click(force=True)
+    page.wait_for_timeout(300)
+    assert posts == [] and "/task/" in page.url  # held back while the countdown runs: nothing sent
+    expect(page.locator(".rk-status")).to_contain_text("you can submit in")
+    expect(page.locator("#submit-wait")).to_have_text("You can submit now.", timeout=12_000)
+    expect(button).not_to_have_attribute("aria-disabled", "true")
+    button.click()
+    expect(page.get_by_text("Task 2 of 2")).to_be_visible()
