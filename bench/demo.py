@@ -2,8 +2,8 @@
 
     .venv/bin/python bench/demo.py [--requests 20] [--checkpoints DIR] [--samples 1]
 
-Starts a private Redis, one `models` worker (kept warm by two untimed requests), the Django server on a
-temporary SQLite database, and Chromium on /demo/. Each timed request uses a new seed (so none is answered
+Starts a private Redis, one model worker (kept warm by two untimed requests), the Django server on a
+temporary SQLite database and the web worker that stores the results, and Chromium on /demo/. Each timed request uses a new seed (so none is answered
 from the cache) and is measured in the page from the click on Generate to the first frame the new player
 draws. Baselines from the same run: the bare Celery round trip of `demo.generate` from Python (what the
 model work costs, without HTTP, storing or the browser) and of `worker.ping` (the queue alone). Without
@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tests.demo.models import build_demo_root, shipped_demo_models
-from tests.services import free_port, point_app_at, start_redis, start_worker, stop
+from tests.gen_services import start_web_worker
+from tests.services import MODEL_QUEUES, free_port, point_app_at, start_redis, start_worker, stop
 
 ARGS = ["--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 MEASURE = """async ([seed, samples]) => {
@@ -99,23 +100,24 @@ def main(argv=None) -> int:
            "DEMO_QUEUE_CAP_PER_VISITOR": "100", "WHITENOISE_USE_FINDERS": "1", "OMP_NUM_THREADS": "1",
            "ALLOWED_HOSTS": "127.0.0.1,localhost"}
     os.environ.update({k: env[k] for k in ("MEDIA_ROOT", "MOTIONEVAL_CHECKPOINTS")})
-    worker = start_worker(app, "worker.celery_app", "models", url, tmp / "worker.log", env=env,
+    worker = start_worker(app, "worker.celery_app", MODEL_QUEUES, url, tmp / "worker.log", env=env,
                           ready=lambda a: a.send_task("worker.ping").get(timeout=2) == "pong")
     port = free_port()
-    server = start_server(env, port, tmp / "server.log")
+    server = start_server(env, port, tmp / "server.log")  # migrates the database the web worker stores into
+    web = start_web_worker(url, env["DATABASE_URL"], tmp / "media", tmp / "web.log")
     try:
         point_app_at(app, url)
         kwargs = {"texts": ["a person jumps forward twice then waves"], "n_samples": args.samples,
                   "checkpoint": "demo/t2m", "top_k": 100, "temperature": 1.0}
         for seed in (10_001, 10_002):  # warm: models loaded, spaCy loaded, code paths touched
-            app.send_task("demo.generate", kwargs={**kwargs, "seed": seed}, queue="models").get(timeout=120)
+            app.send_task("demo.generate", kwargs={**kwargs, "seed": seed}, queue="interactive").get(timeout=120)
         ping, task = [], []
         for i in range(args.requests):
             t = time.perf_counter()
-            app.send_task("worker.ping", queue="models").get(timeout=10)
+            app.send_task("worker.ping", queue="interactive").get(timeout=10)
             ping.append((time.perf_counter() - t) * 1000)
             t = time.perf_counter()
-            app.send_task("demo.generate", kwargs={**kwargs, "seed": 20_000 + i}, queue="models").get(timeout=60)
+            app.send_task("demo.generate", kwargs={**kwargs, "seed": 20_000 + i}, queue="interactive").get(timeout=60)
             task.append((time.perf_counter() - t) * 1000)
 
         with sync_playwright() as pw:
@@ -129,6 +131,7 @@ def main(argv=None) -> int:
             browser.close()
     finally:
         stop(server)
+        stop(web)
         stop(worker)
         stop(redis_proc)
 

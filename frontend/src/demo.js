@@ -54,12 +54,17 @@ export async function api(url, { method = "GET", json, form } = {}) {
 
 const pending = (d) => d && (d.status === "queued" || d.status === "running");
 
-/** Poll a request until it finishes; the server holds each poll until something changes (≤ 2 s). */
+/** Poll a request until it finishes. The server never holds a poll open, so the page asks often at first
+ * (a warm model answers in a fraction of a second) and less often the longer the request waits. */
+export function pollDelay(n) {
+  return Math.min(1000, 80 * 1.25 ** n);
+}
+
 export async function follow(data, onUpdate) {
   onUpdate(data);
-  while (pending(data)) {
-    const since = encodeURIComponent(JSON.stringify(data.progress || {}));
-    const { status, data: next } = await api(`${data.poll}?wait=2&since=${since}`);
+  for (let n = 0; pending(data); n++) {
+    await new Promise((r) => setTimeout(r, pollDelay(n)));
+    const { status, data: next } = await api(data.poll);
     if (status !== 200) {
       await new Promise((r) => setTimeout(r, 1000));
       continue;
