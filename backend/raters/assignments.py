@@ -1,6 +1,7 @@
 """One rater's assignment in a study: consent, the task to show now (quiz first when the study asks for
 qualification), the page's "Task 3 of 8", and its end with the provider's completion code."""
 from django.db import IntegrityError, transaction
+from django.db.models import Q
 
 from backend.raters import clock, providers
 from backend.raters.models import Assignment, Rater, Task
@@ -80,3 +81,18 @@ def serve(task: Task) -> Task:
     Task.objects.filter(pk=task.pk, first_served_at__isnull=True).update(first_served_at=clock.now())
     task.refresh_from_db(fields=["first_served_at"])
     return task
+
+
+def holds_clip(request, clip, studies) -> bool:
+    """Whether the rater of this browser session (their identity per study: providers.stored_identity) holds a
+    task in one of `studies` that shows `clip`, as the item's motion or a candidate's. One query, none without an
+    identity. backend/studies/access.py asks this (registered in apps.py) for clips only unpublished studies show."""
+    mine = Q()
+    for study in studies:
+        ident = providers.stored_identity(request, study)
+        if ident is not None:
+            mine |= Q(assignment__study_id=study.pk, assignment__rater__provider=ident.provider,
+                      assignment__rater__external_id=ident.external_id)
+    if not mine:
+        return False
+    return Task.objects.filter(mine).filter(Q(item__motion=clip) | Q(item__candidates__motion=clip)).exists()

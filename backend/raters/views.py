@@ -15,6 +15,8 @@ from django.views.decorators.http import require_POST
 from backend.raters import assignments, pool, providers, qualification, submission
 from backend.raters.models import Assignment, Task
 from backend.raters.ranking import RankingError, example, parse_ranking
+from backend.studies import access
+from backend.studies.access import study_view
 from backend.studies.models import Item, Study
 
 NOT_OPEN = {
@@ -23,11 +25,9 @@ NOT_OPEN = {
 
 
 def _problem(request, status: int, title: str, message: str, study: Study | None = None):
+    if study is not None and study.status not in access.PUBLISHED and not access.can(request.user, study):
+        study = None  # an unpublished study's title is for its researchers only (docs/security.md)
     return render(request, "raters/problem.html", {"title": title, "message": message, "study": study}, status=status)
-
-
-def _is_staff(request) -> bool:
-    return request.user.is_authenticated and request.user.is_staff
 
 
 def _study(slug: str) -> Study | None:
@@ -116,16 +116,14 @@ def start(request, slug):
     if study is None:
         return _no_study(request)
     context = {"study": study, "rules": rules(study)}
-    if request.GET.get("preview"):
-        if not _is_staff(request):
-            return _problem(request, 403, "Preview is for researchers",
-                            "Log in with a researcher account to preview this study as a rater.", study)
-        return render(request, "raters/start.html", {**context, "preview": True})
+    if request.GET.get("preview"):  # researchers who may view the study (backend/studies/access.py)
+        return access.refusal(request, study, access.VIEW) or render(request, "raters/start.html",
+                                                                      {**context, "preview": True})
     try:
         ident = providers.identify(request, study)
     except providers.ProviderError as exc:
         return _problem(request, exc.status, "Cannot start this study", exc.message, study)
-    if ident.preview:  # MTurk's preview of a HIT: the instructions only, nothing stored
+    if ident.preview and study.status in access.PUBLISHED:  # MTurk's preview of a HIT: the instructions only
         return render(request, "raters/start.html", {**context, "mturk_preview": True})
     assignment = _assignment(request, study)
     if assignment is not None:
@@ -262,7 +260,7 @@ def done(request, slug):
     study = _study(slug)
     if study is None:
         return _no_study(request)
-    if request.GET.get("preview") and _is_staff(request):
+    if request.GET.get("preview") and access.can(request.user, study, access.VIEW):
         return render(request, "raters/done.html", {"study": study, "preview": True})
     assignment = _assignment(request, study)
     if assignment is None:
@@ -279,7 +277,7 @@ def done(request, slug):
     return render(request, "raters/done.html", context)
 
 
-# ---------------------------------------------------------------- preview as a rater (staff, stores nothing)
+# ---------------------------------------------------------------- preview as a rater (viewers or better, stores nothing)
 
 def preview_sequence(study: Study) -> list[tuple[Item, str, str]]:
     """What a rater would meet, as (item, purpose, note for the researcher)."""
@@ -293,13 +291,10 @@ def preview_sequence(study: Study) -> list[tuple[Item, str, str]]:
     return seq + regular
 
 
-def preview_task(request, slug, n):
-    study = _study(slug)
-    if study is None:
-        return _no_study(request)
-    if not _is_staff(request):
-        return _problem(request, 403, "Preview is for researchers",
-                        "Log in with a researcher account to preview this study as a rater.", study)
+@study_view(access.VIEW)
+def preview_task(request, study, n):
+    """What a rater would see, for researchers who may view the study (items, candidates, gold items, checks)."""
+    slug = study.slug
     seq = preview_sequence(study)
     if not seq:
         return _problem(request, 200, "Nothing to preview", "This study has no items yet.", study)

@@ -11,6 +11,9 @@ Every researcher view is wrapped in `study_view(level)` (or `researcher_required
 about one study, `object_view` for those that reach a study through a job or a clip and call `check`); querysets go through `studies_for(user, level)`; management commands take `--as USER`
 through `command_study`. A study the user may not see answers 404 — its existence is not revealed — and a
 visible study the user may not change answers 403.
+
+Clip URLs are wrapped in `clip_view`, which asks `clip_audience`: a clip shown only by unpublished studies is
+served to those who may view one of them and to raters holding a task that shows it, to nobody else (404).
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from django.core.management.base import CommandError
 from django.db.models import Q, QuerySet
 from django.http import Http404, JsonResponse
 
-from backend.studies.models import Study, StudyShare
+from backend.studies.models import Candidate, Item, MotionClip, Study, StudyShare
 
 VIEW, EDIT, OWN = "view", "edit", "own"
 _RANK = {VIEW: 1, EDIT: 2, OWN: 3}
@@ -121,28 +124,103 @@ def study_view(level: str = VIEW, *, json: bool = False):
     def decorator(fn):
         @wraps(fn)
         def wrapper(request, *args, slug, **kwargs):
-            refused = _gate(request, json)
-            if refused:
-                return refused
             study = Study.objects.select_related("owner").filter(slug=slug).first()
-            held = level_of(request.user, study) if study is not None else None
-            if held is None:
-                return _refuse(request, json, 404, "No such study.")
-            if _RANK[held] < _RANK[level]:
-                return _refuse(request, json, 403, _REFUSED[level])
-            request.study_access = held
-            return fn(request, study, *args, **kwargs)
+            return refusal(request, study, level, json=json) or fn(request, study, *args, **kwargs)
         wrapper.access_level = level
         return wrapper
     return decorator
 
 
+def refusal(request, study: Study | None, level: str = VIEW, *, json: bool = False):
+    """None when the request's user holds `level` on `study` (then `request.study_access` is what they hold),
+    else what `study_view` answers: the log-in page (JSON: 401), 403 for non-researchers, 404 for a study they
+    may not see, 403 for one they may see but not act on. For views whose URL is not only a researcher's (the
+    rater start page with ?preview=1)."""
+    refused = _gate(request, json)
+    if refused:
+        return refused
+    held = level_of(request.user, study) if study is not None else None
+    if held is None:
+        return _refuse(request, json, 404, "No such study.")
+    if _RANK[held] < _RANK[level]:
+        return _refuse(request, json, 403, _REFUSED[level])
+    request.study_access = held
+    return None
+
+
+def _showing(clip) -> Q:
+    """The studies whose items or candidates show `clip` (two subqueries, no join fan-out)."""
+    return (Q(pk__in=Item.objects.filter(motion=clip).values("study_id"))
+            | Q(pk__in=Candidate.objects.filter(motion=clip).values("item__study_id")))
+
+
 def clip_allowed(user, clip, level: str = VIEW) -> bool:
-    """A motion clip belongs to the studies whose items or candidates show it."""
+    """Whether `user` holds `level` on one of the studies that show `clip` (a motion clip belongs to them)."""
     if is_researcher(user) and user.is_superuser:
         return True
-    uses = Q(items__motion=clip) | Q(items__candidates__motion=clip)
-    return studies_for(user, level).filter(uses).exists()
+    return studies_for(user, level).filter(_showing(clip)).exists()
+
+
+# --- clips --------------------------------------------------------------------------------------------
+
+PUBLISHED = (Study.Status.LIVE, Study.Status.CLOSED)
+PUBLIC, PRIVATE = "public", "private"
+
+# The raters app answers "does this session's rater hold a task that shows the clip?": this app may not import
+# it (the import contracts in pyproject.toml), so it registers the answer here (backend/raters/apps.py).
+_rater_holds_clip = None
+
+
+def register_rater_check(fn):
+    """fn(request, clip, studies) -> bool, where `studies` are the unpublished studies that show the clip."""
+    global _rater_holds_clip
+    _rater_holds_clip = fn
+    return fn
+
+
+def _demo_clip(clip) -> bool:
+    """The visitor demo's own clips (generated, gallery, uploaded), named by the demo's reverse relations."""
+    return MotionClip.objects.filter(pk=clip.pk).filter(
+        Q(demo_motion__isnull=False) | Q(demo_gallery__isnull=False) | Q(demo_upload__isnull=False)).exists()
+
+
+def clip_audience(request, clip) -> str | None:
+    """Who may fetch `clip`: PUBLIC (anyone, cacheable by anyone), PRIVATE (this caller only), or None (answer
+    404). Public: a clip a live or closed study shows (its raters' players fetch it without an account), the
+    visitor demo's own clips, and clips no study shows. A clip shown only by unpublished studies (draft,
+    generating, ready) is research data: PRIVATE to those who may view one of those studies and to the rater of
+    this session when they hold a task that shows it. One to four small queries; the public cases never read
+    the session, so their answers do not vary by cookie."""
+    studies = list(Study.objects.filter(_showing(clip)).only("pk", "slug", "status", "provider"))
+    if not studies or any(s.status in PUBLISHED for s in studies) or _demo_clip(clip):
+        return PUBLIC
+    user = request.user
+    if is_researcher(user) and (user.is_superuser
+                                or studies_for(user, VIEW).filter(pk__in=[s.pk for s in studies]).exists()):
+        return PRIVATE
+    if _rater_holds_clip is not None and _rater_holds_clip(request, clip, studies):
+        return PRIVATE
+    return None
+
+
+def can_see_clip(request, clip) -> bool:
+    return clip_audience(request, clip) is not None
+
+
+def clip_view(fn):
+    """A view of the clip named by the URL's `uid`, called as view(request, clip, **other_kwargs) when
+    `clip_audience` lets the caller see it (404 otherwise, as for an unknown uid). `request.clip_audience` tells
+    the view whether its answer may be cached publicly."""
+    @wraps(fn)
+    def wrapper(request, *args, uid, **kwargs):
+        clip = MotionClip.objects.filter(uid=uid).first()
+        audience = clip_audience(request, clip) if clip is not None else None
+        if audience is None:
+            raise Http404("No such clip.")
+        request.clip_audience = audience
+        return fn(request, clip, *args, **kwargs)
+    wrapper.access_level = "clip"
+    return wrapper
 
 
 def object_view(view=None, *, researcher=False, json=False):

@@ -1,23 +1,32 @@
 """Clip URLs: the `.mclip` bytes the player downloads, the pre-rendered video and poster, a player page, and
-preview progress. URLs carry only the clip's public uid, never the system or the file name."""
+preview progress. URLs carry only the clip's public uid, never the system or the file name. Who may fetch a
+clip is decided by `access.clip_view` (docs/security.md, "Clips"): public answers are cached by anyone, the
+answers for a clip only unpublished studies show say `Cache-Control: private`."""
 import hashlib
 
 import numpy as np
 from django.core.files.base import ContentFile
 from django.core.files.storage import default_storage
 from django.http import FileResponse, Http404, HttpResponse, HttpResponseNotModified, JsonResponse
-from django.shortcuts import get_object_or_404
 from django.template import engines
 from django.urls import reverse
 from django.views.decorators.http import require_http_methods, require_POST
 
 from backend.studies import access, player_markup, previews
-from backend.studies.access import researcher_required
+from backend.studies.access import clip_view, researcher_required
 from backend.studies.models import MotionClip
 from backend.workers import QueueUnavailable
 from worker.motion import clip_format
 
 IMMUTABLE = "public, max-age=31536000, immutable"
+# A clip only unpublished studies show: the browser may keep it but asks again (a 304 after the access check),
+# so a removed share or a finished task stops it; shared caches never store it.
+PRIVATE = "private, no-cache"
+
+
+def _cache(request, response, public: str):
+    response["Cache-Control"] = public if request.clip_audience == access.PUBLIC else PRIVATE
+    return response
 
 
 def mclip_name(clip) -> str:
@@ -48,8 +57,8 @@ def _etag(data: bytes) -> str:
 
 
 @require_http_methods(["GET", "HEAD"])
-def clip_data(request, uid):
-    clip = get_object_or_404(MotionClip, uid=uid)
+@clip_view
+def clip_data(request, clip):
     try:
         data = clip_bytes(clip)
     except clip_format.ClipFormatError as exc:
@@ -60,8 +69,7 @@ def clip_data(request, uid):
     else:
         response = HttpResponse(data, content_type=clip_format.MEDIA_TYPE)
     response["ETag"] = etag
-    response["Cache-Control"] = IMMUTABLE
-    return response
+    return _cache(request, response, IMMUTABLE)
 
 
 def _byte_range(header: str, size: int):
@@ -82,21 +90,20 @@ def _byte_range(header: str, size: int):
 
 
 @require_http_methods(["GET", "HEAD"])
-def clip_poster(request, uid):
+@clip_view
+def clip_poster(request, clip):
     """The preview's poster image (the middle frame)."""
-    clip = get_object_or_404(MotionClip, uid=uid)
     name = previews.preview_name(clip, "png")
     if not default_storage.exists(name):
         raise Http404("No poster image has been rendered for this clip.")
     response = FileResponse(default_storage.open(name, "rb"), content_type="image/png")
-    response["Cache-Control"] = "public, max-age=3600"  # a re-render may replace it
-    return response
+    return _cache(request, response, "public, max-age=3600")  # a re-render may replace it
 
 
 @require_http_methods(["GET", "HEAD"])
-def clip_video(request, uid):
+@clip_view
+def clip_video(request, clip):
     """The pre-rendered MP4, with byte ranges so browsers can seek and loop it."""
-    clip = get_object_or_404(MotionClip, uid=uid)
     name = previews.preview_name(clip, "mp4")
     if not default_storage.exists(name):
         raise Http404("No preview video has been rendered for this clip.")
@@ -116,8 +123,7 @@ def clip_video(request, uid):
             response = HttpResponse(f.read(end - start + 1), status=206, content_type="video/mp4")
         response["Content-Range"] = f"bytes {start}-{end}/{size}"
     response["Accept-Ranges"] = "bytes"
-    response["Cache-Control"] = "public, max-age=3600"  # a re-render may replace it
-    return response
+    return _cache(request, response, "public, max-age=3600")  # a re-render may replace it
 
 
 _PAGE = engines["django"].from_string("""{% extends "base.html" %}{% load static %}
@@ -134,24 +140,35 @@ Pre-rendered video: {{ clip.get_preview_state_display|lower }}{% if clip.preview
 
 
 @require_http_methods(["GET", "HEAD"])
-def clip_page(request, uid):
+@clip_view
+def clip_page(request, clip):
     """A page with one player, for researchers checking a clip and for the browser tests."""
-    clip = get_object_or_404(MotionClip, uid=uid)
     player = player_markup.motion_player(clip)  # refreshes the preview state first
-    return HttpResponse(_PAGE.render({"clip": clip, "player": player}, request))
+    response = HttpResponse(_PAGE.render({"clip": clip, "player": player}, request))
+    if request.clip_audience != access.PUBLIC:
+        response["Cache-Control"] = PRIVATE
+    return response
 
 
-def preview_status(request, uid):
-    clip = get_object_or_404(MotionClip, uid=uid)
-    return JsonResponse(previews.preview_status(clip))
+@clip_view
+def preview_status(request, clip):
+    response = JsonResponse(previews.preview_status(clip))
+    if request.clip_audience != access.PUBLIC:
+        response["Cache-Control"] = PRIVATE
+    return response
 
 
 @require_POST
 @researcher_required(json=True)
 def preview_request(request, uid):
-    clip = get_object_or_404(MotionClip, uid=uid)
+    """Rendering needs edit rights on a study that shows the clip: 404 for those who may not view one, 403 for
+    viewers."""
+    clip = MotionClip.objects.filter(uid=uid).first()
+    if clip is None or not access.clip_allowed(request.user, clip, access.VIEW):
+        return JsonResponse({"error": "No such clip."}, status=404)
     if not access.clip_allowed(request.user, clip, access.EDIT):
-        raise Http404("No such clip.")
+        return JsonResponse({"error": "You can see this clip's study but not change it: rendering a preview needs "
+                                      "edit rights."}, status=403)
     try:
         result = previews.request_preview(clip)
     except QueueUnavailable as exc:

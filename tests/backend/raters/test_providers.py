@@ -168,10 +168,25 @@ def test_staff_preview_stores_nothing(client):
     assert nothing_stored()
 
 
-def test_preview_is_for_staff_only(client):
-    live_study()
-    assert client.get("/r/s1/?preview=1").status_code == 403
-    assert client.get("/r/s1/preview/0/").status_code == 403
+def test_preview_is_for_researchers_who_may_view_the_study(client):
+    """The preview shows every item, candidate, gold item and check: it asks the access module, like every
+    researcher page (viewer share or better; others are told there is no such study)."""
+    from backend.studies.models import StudyShare
+
+    study = live_study(status=Study.Status.DRAFT)
+    for url in ("/r/s1/?preview=1", "/r/s1/preview/0/"):
+        assert client.get(url)["Location"].startswith("/accounts/login/")  # anonymous: log in first
     client.force_login(factories.researcher("someone", staff=False))
     assert client.get("/r/s1/?preview=1").status_code == 403
+    assert client.get("/r/s1/preview/0/").status_code == 403
+    other = factories.researcher("other")
+    client.force_login(other)
+    for url in ("/r/s1/?preview=1", "/r/s1/preview/0/"):
+        response = client.get(url)
+        assert response.status_code == 404 and study.title.encode() not in response.content
+    assert b"End of the preview" not in client.get("/r/s1/done/?preview=1", follow=True).content
+    StudyShare.objects.create(study=study, user=other, role=StudyShare.Role.VIEWER)
+    assert client.get("/r/s1/?preview=1").status_code == 200
+    assert client.get("/r/s1/preview/0/").status_code == 200
+    assert b"End of the preview" in client.get("/r/s1/done/?preview=1").content
     assert nothing_stored()

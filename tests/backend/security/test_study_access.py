@@ -1,7 +1,8 @@
 """Ownership and sharing through every URL: the URL patterns are enumerated from the resolver, so a new
 researcher page that forgets the access module fails `test_every_url_is_classified`, and every study URL is
-tried by an outsider (404, nothing changes), a viewer and an editor (403 where they may not act), with the
-owner as the positive control (the same request works for them)."""
+tried by an outsider (404, nothing changes) with the owner as the positive control (the same request works
+for them, and changes the database where it should). Every caller and study status against every URL, with
+the expected answers in one table, is test_url_table.py."""
 import re
 
 import pytest
@@ -18,12 +19,8 @@ PUBLIC = {
     "home": "redirects to the study list, which is guarded",
     "login": "the log-in page (rate-limited)",
     "logout": "logging out",
-    "raters:*": "the crowd raters' flow: the study slug is the public link; guarded by the rater checks",
-    "clips:clip": "clip bytes by unguessable uuid4, fetched by raters' players",
-    "clips:video": "pre-rendered video by unguessable uuid4, fetched by raters' players",
-    "clips:poster": "poster image of the pre-rendered video by unguessable uuid4, shown to raters",
-    "clips:view": "a player page for one clip by unguessable uuid4",
-    "clips:preview": "render status of a clip by unguessable uuid4 (ready/queued, no content)",
+    "raters:*": "the crowd raters' flow: the study slug is the public link; guarded by the rater checks "
+                "(its preview pages use the access module)",
     "demo:*": "the public visitor demo (rate-limited), no study data",
     "docs": "the public documentation pages",
     "doc": "the public documentation pages",
@@ -45,6 +42,7 @@ EXTRA = {
     "results:figure": lambda v: {"name": "mean_rank", "fmt": "svg"},
     "results:export": lambda v: {"name": "rankings.csv"},
     "studies:import_problems": lambda v: {"token": "t0ken"},  # the owner's answer: 410 (no such list)
+    "raters:preview_task": lambda v: {"n": 0},
 }
 
 # What an attacker would post (the owner's identical request must change the database: the data is real).
@@ -160,22 +158,6 @@ def test_an_outsider_cannot_open_or_change_any_study_url(client, victim, name):
     assert any(s not in (403, 404, 405) for s in answers.values()), f"{name}: owner got {answers}"
     if name in MUST_CHANGE:
         assert fingerprint() != before, f"{name}: the owner's identical request changed nothing"
-
-
-@pytest.mark.parametrize("role", ["viewer", "editor"])
-@pytest.mark.parametrize("name", [n for _, n, _ in study_urls()])
-def test_viewer_and_editor_rights(client, victim, name, role):
-    level = {n: lv for _, n, lv in study_urls()}[name]
-    StudyShare.objects.create(study=victim.study, user=victim.outsider, role=role)
-    client.force_login(victim.outsider)
-    allowed = level == VIEW or (level == EDIT and role == "editor")
-    before = fingerprint()
-    answers = _answers(client, name, victim)
-    if allowed:
-        assert any(s not in (403, 404, 405) for s in answers.values()), f"{role} on {name}: {answers}"
-    else:
-        assert set(answers.values()) <= {403, 405} and 403 in answers.values(), f"{role} on {name}: {answers}"
-        assert fingerprint() == before, f"{name} changed the database for a {role}"
 
 
 def test_superuser_sees_every_study(client, victim):
