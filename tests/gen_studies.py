@@ -22,7 +22,7 @@ def _clip(seed: int) -> MotionClip:
 
 def caption_study(owner, n=4, slug="cap") -> Study:
     study = Study.objects.create(owner=owner, slug=slug, title="Captions", kind=Study.Kind.CAPTION_RANKING,
-                                 candidates_per_item=2)
+                                 candidates_per_item=2, items_per_assignment=min(n, 5))
     gt = System.objects.get_or_create(name="Ground truth", kind=System.Kind.GROUND_TRUTH)[0]
     for i in range(n):
         item = Item.objects.create(study=study, external_id=f"m{i}", motion=_clip(i))
@@ -32,7 +32,7 @@ def caption_study(owner, n=4, slug="cap") -> Study:
 
 def motion_study(owner, texts, slug="mot") -> Study:
     study = Study.objects.create(owner=owner, slug=slug, title="Motions", kind=Study.Kind.MOTION_RANKING,
-                                 candidates_per_item=2)
+                                 candidates_per_item=2, items_per_assignment=max(1, min(len(texts), 5)))
     for i, t in enumerate(texts):
         Item.objects.create(study=study, external_id=f"d{i}", text=t)
     return study

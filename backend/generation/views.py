@@ -69,7 +69,8 @@ def study_generate(request, study):
             messages.error(request, f"{offer.name}: {exc}")
             continue
         if job is None:
-            messages.info(request, f"{offer.name}: every item already has its candidate (or is being generated).")
+            messages.info(request, f"{offer.name}: nothing was queued: no item lacks this system's candidate (or the "
+                                   "study has no items to fill yet: import them first).")
         else:
             started.append(f"{offer.name} ({job.total} item{'s' if job.total != 1 else ''})")
     if started:

@@ -24,6 +24,7 @@ import uuid
 import numpy as np
 from django.core.files.base import ContentFile
 
+from backend.studies.duplicates import normalise_caption
 from backend.studies.models import Candidate, Item, MotionClip, Study, System
 
 DISTRACTOR_SYSTEM = "attention-check distractor"
@@ -95,6 +96,11 @@ def ground_truth(item: Item) -> Candidate | None:
     return gts[0] if len(gts) == 1 else None
 
 
+def shown_candidates(item: Item) -> list[Candidate]:
+    """The candidates raters see: not those merged into an identical one (backend/studies/duplicates.py)."""
+    return [c for c in item.candidates.all() if c.merged_into_id is None]
+
+
 def _words(text: str) -> set[str]:
     return set(re.findall(r"[a-z]+", (text or "").lower()))
 
@@ -117,7 +123,7 @@ def eligible_sources(study: Study) -> list[tuple[Item, Candidate]]:
     items = study.items.filter(is_gold=False, check_kind="").prefetch_related("candidates__system", "candidates__motion")
     for item in items:
         gt = ground_truth(item)
-        if gt is None or len(item.candidates.all()) < 2:
+        if gt is None or len(shown_candidates(item)) < 2:
             continue
         if study.kind == Study.Kind.CAPTION_RANKING and not (gt.text and item.motion_id):
             continue
@@ -140,13 +146,17 @@ def build_attention_checks(study: Study, limit: int = MAX_CHECK_ITEMS) -> int:
         kind = kinds[n % len(kinds)]
         distractor_text, distractor_motion = "", None
         if kind == Item.Check.OTHER_CLIP:
+            # Never a distractor identical to a caption the item shows already.
+            shown = {normalise_caption(c.text) for c in shown_candidates(item)}
             others = [(len(_words(t) & _words(gt.text)), rng.random(), t) for other, t in gt_texts
-                      if other.pk != item.pk and t and t.strip().lower() != gt.text.strip().lower()]
+                      if other.pk != item.pk and t and normalise_caption(t) not in shown]
             if not others:
                 continue
             distractor_text = min(others)[2]
         elif kind == Item.Check.LR_SWAP:
             distractor_text = swap_left_right(gt.text)
+            if normalise_caption(distractor_text) in {normalise_caption(c.text) for c in shown_candidates(item)}:
+                continue  # another candidate says it already: the check would show it twice
         else:
             joints = load_joints(gt.motion)
             if kind == Item.Check.FROZEN:
@@ -157,12 +167,12 @@ def build_attention_checks(study: Study, limit: int = MAX_CHECK_ITEMS) -> int:
                 joints = mirror_joints(joints, gt.motion.skeleton)
             distractor_motion = save_clip(joints, gt.motion, f"attention check ({kind}) of clip {gt.motion.uid}")
 
-        replaced = rng.choice([c for c in item.candidates.all() if c.pk != gt.pk])
+        replaced = rng.choice([c for c in shown_candidates(item) if c.pk != gt.pk])
         check = Item.objects.create(
             study=study, external_id=f"attention-{item.pk}-{kind}", motion=item.motion, text=item.text,
             check_kind=kind, check_source=item,
         )
-        for c in item.candidates.all():
+        for c in shown_candidates(item):  # a check shows what its item shows
             if c.pk == replaced.pk:
                 Candidate.objects.create(item=check, system=system, text=distractor_text, motion=distractor_motion)
             else:

@@ -68,8 +68,9 @@ def in_flight(now, prefix: str = "") -> Q:
 # ---------------------------------------------------------------- counterbalancing
 
 def base_order(item: Item, seed: int) -> list[int]:
-    """The item's seeded random candidate order (candidate ids)."""
-    ids = sorted(item.candidates.values_list("id", flat=True))
+    """The item's seeded random candidate order (candidate ids). Candidates merged into an identical one
+    (backend/studies/duplicates.py) are not shown: the one they were merged into stands for them."""
+    ids = sorted(item.candidates.filter(merged_into__isnull=True).values_list("id", flat=True))
     seeded_rng(seed, "order", item.pk).shuffle(ids)
     return ids
 

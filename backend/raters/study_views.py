@@ -1,20 +1,34 @@
-"""The researcher's study pages that need the raters: Publish (the raters' launch checks run before the
-study goes live) and live progress (assignments, tasks and per-item coverage)."""
+"""The researcher's study pages that need the raters: Publish (a summary to confirm; the raters' launch checks
+run before the study goes live) and live progress (assignments, tasks and per-item coverage)."""
+from django.contrib import messages
 from django.http import JsonResponse
-from django.shortcuts import render
+from django.shortcuts import redirect, render
 from django.urls import reverse
-from django.views.decorators.http import require_POST
 
-from backend.raters.launch import publish
+from backend.raters.launch import launch_summary, publish
 from backend.raters.progress import study_progress
 from backend.studies.access import EDIT, VIEW, study_view
+from backend.studies.models import Study
 from backend.studies.views import status_change
 
 
-@require_POST
 @study_view(EDIT)
 def study_publish(request, study):
-    return status_change(request, study, publish, "Not published", "The study is live: raters can start now.")
+    """GET: the summary to confirm (design, what it takes, identical candidates merged) or why Publish refuses;
+    POST with the summary's fingerprint: publish. A POST without it, or after the study changed, shows the
+    summary again."""
+    if request.method == "POST" and request.POST.get("confirm"):
+        if request.POST.get("summary") != launch_summary(study).fingerprint:
+            messages.error(request, "The study changed since that summary, so it was not published. Check the "
+                                    "summary below and confirm again.")
+            return redirect("rating:publish", slug=study.slug)
+        return status_change(request, study, publish, "Not published", "The study is live: raters can start now.")
+    if request.method == "POST":
+        return redirect("rating:publish", slug=study.slug)
+    summary = launch_summary(study)
+    return render(request, "raters/publish.html", {"study": study, "summary": summary,
+                                                   "can_publish": study.status in (Study.Status.DRAFT,
+                                                                                   Study.Status.READY)})
 
 
 @study_view(VIEW)

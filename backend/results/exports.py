@@ -39,12 +39,26 @@ def _fmt(v, digits=3):
 # ------------------------------------------------------------------ raw rankings (one row per task)
 RANKING_FIELDS = ["task_id", "assignment_id", "rater", "rater_provider", "rater_external_id", "item", "item_check_kind",
                   "purpose", "position", "shift", "shown_candidates", "shown_systems", "ranking_display_indices",
-                  "ranked_candidates", "ranked_systems", "first_served_at", "submitted_at", "seconds", "status",
-                  "status_reason", "assignment_review", "in_results"]
+                  "ranked_candidates", "ranked_systems", "merged", "first_served_at", "submitted_at", "seconds",
+                  "status", "status_reason", "assignment_review", "in_results"]
+# "merged": the shown candidates that stand for several systems (identical candidates merged, shown once), as
+# "<candidate id>:<its system>=<system>=…"; its place in the ranking is shared by those systems (a tie), and
+# ranked_systems names them the same way ("A|B=C|D").
+
+
+def merged_systems(cands) -> dict[int, list[str]]:
+    """{shown candidate id: [its system, then the systems of the candidates merged into it]} for the
+    candidates that stand for more than one system."""
+    out: dict[int, list[str]] = {}
+    for c in cands.values():
+        if c.merged_into_id is not None and c.merged_into_id in cands:
+            out.setdefault(c.merged_into_id, [cands[c.merged_into_id].system.name]).append(c.system.name)
+    return {k: v[:1] + sorted(v[1:]) for k, v in out.items()}
 
 
 def ranking_records(study) -> list[dict]:
     cand = {c.id: c for c in Candidate.objects.filter(item__study=study).select_related("system")}
+    merged = merged_systems(cand)
     tasks = (Task.objects.filter(assignment__study=study).select_related("assignment__rater", "item")
              .order_by("assignment_id", "position", "id"))
     out = []
@@ -61,7 +75,9 @@ def ranking_records(study) -> list[dict]:
             "position": t.position, "shift": t.shift, "shown_candidates": list(t.shown_order or []),
             "shown_systems": [cand[c].system.name if c in cand else None for c in (t.shown_order or [])],
             "ranking_display_indices": t.ranking, "ranked_candidates": ranked,
-            "ranked_systems": None if ranked is None else [cand[c].system.name if c in cand else None for c in ranked],
+            "ranked_systems": None if ranked is None else ["=".join(merged[c]) if c in merged else
+                                                           cand[c].system.name if c in cand else None for c in ranked],
+            "merged": [f"{c}:{'='.join(merged[c])}" for c in (t.shown_order or []) if c in merged],
             "first_served_at": _iso(t.first_served_at), "submitted_at": _iso(t.submitted_at),
             "seconds": t.seconds_taken, "status": t.status, "status_reason": t.status_reason,
             "assignment_review": a.review, "in_results": in_results,
@@ -83,7 +99,9 @@ def rankings_csv(study) -> str:
 
 def rankings_json(study) -> str:
     return json.dumps({"study": study.slug, "fields": RANKING_FIELDS,
-                       "notes": "ranking_display_indices are 0-based positions in shown_candidates, best first",
+                       "notes": "ranking_display_indices are 0-based positions in shown_candidates, best first; "
+                                "merged lists the shown candidates that stand for several systems "
+                                "(<candidate id>:<system>=<system>…), whose place those systems share",
                        "tasks": ranking_records(study)}, indent=1)
 
 
@@ -126,8 +144,11 @@ def summary_json(payload) -> str:
     b = payload.get("bootstrap") or {}
     return json.dumps({
         "n_rankings": payload["n_rankings"], "bootstrap": b,
-        "notes": {"mean_rank": "1 = best; position within the list for partial lists",
-                  "borda": "sum over rankings of the number of listed systems ranked below",
+        "notes": {"mean_rank": "1 = best; position within the list for partial lists; the mid-rank for systems tied "
+                               "by a merged candidate",
+                  "borda": "sum over rankings of the number of listed systems ranked below (1/2 per tied system)",
+                  "first_share": "share of rankings placing the system first; tied systems share the tie's best "
+                                 "place",
                   "pl_log_worth": "centred Plackett-Luce log-worth (sum 0 over fitted systems)",
                   "p_first": "softmax of the log-worths = P(ranked first) under the PL model",
                   "ci": f"{round(b.get('level', 0.95) * 100)}% cluster bootstrap ({b.get('scheme')}, {b.get('n_boot')} resamples)"},
@@ -294,7 +315,7 @@ def snapshot(study, params: dict | None = None) -> dict:
                    "check_kind": it.check_kind, "check_source": it.check_source.external_id if it.check_source else None,
                    "motion": _clip(it.motion)} for it in items],
         "candidates": [{"id": c.id, "item": c.item.external_id, "system": c.system.name, "text": c.text,
-                        "motion": _clip(c.motion)} for c in cands],
+                        "motion": _clip(c.motion), "merged_into": c.merged_into_id} for c in cands],
         "assignments": [{"rater": pseudo[a.id], "provider": a.rater.provider, "status": a.status, "review": a.review}
                         for a in assignments],
         "tasks": [{"id": t.id, "rater": pseudo[t.assignment_id], "item": t.item.external_id, "purpose": t.purpose,

@@ -4,6 +4,10 @@ Only rating tasks with status "accepted" on regular items (not attention checks)
 (The researcher's review sets rejected or returned work to "rejected_by_researcher" task by task, and
 approving a task again restores "accepted", so the task status alone decides.) Everything else is counted
 so the page can say what was excluded and why.
+
+Merged candidates (backend/studies/duplicates.py): a candidate raters saw once for several systems puts
+all of them in its place, as a tie (RankingData.ties): its own system first, then those of the candidates
+merged into it, by system order.
 """
 from __future__ import annotations
 
@@ -69,11 +73,13 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
     params = dict(params or {})
     items = list(Item.objects.filter(study=study, check_kind="").order_by("id"))
     item_index = {it.id: k for k, it in enumerate(items)}
-    cand_rows = list(Candidate.objects.filter(item__study=study).values_list("id", "system_id", "item_id"))
-    regular_systems = {sid for _, sid, iid in cand_rows if iid in item_index}
+    cand_rows = list(Candidate.objects.filter(item__study=study).values_list("id", "system_id", "item_id",
+                                                                             "merged_into_id"))
+    regular_systems = {sid for _, sid, iid, _ in cand_rows if iid in item_index}
     systems = system_order(System.objects.filter(id__in=regular_systems).exclude(kind=System.Kind.ATTENTION))
     sys_index = {s.id: k for k, s in enumerate(systems)}
-    cand_sys = {cid: sys_index.get(sid, -1) for cid, sid, _ in cand_rows}
+    cand_sys = {cid: sys_index.get(sid, -1) for cid, sid, _, _ in cand_rows}
+    merged = candidate_groups([(cid, cand_sys[cid], into) for cid, _, _, into in cand_rows])
 
     assignments = list(Assignment.objects.filter(study=study).select_related("rater").order_by("id"))
     raters = [a.rater for a in assignments]
@@ -88,6 +94,8 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
     review = {a.id: a.review for a in assignments}
     rows, raters_col, items_col, shown_col, secs, task_ids = [], [], [], [], [], []
     fp = hashlib.sha256()
+    fp.update(json.dumps(sorted([c, g] for c, g in merged.items() if len(g) > 1)).encode())
+    ties_col = []
     for (tid, aid, iid, purpose, status, shown, ranking, ranked, t0, t1) in tasks:
         r = rater_of_assignment[aid]
         fp.update(json.dumps([tid, status, purpose, review[aid], ranked, ranking, shown]).encode())
@@ -107,9 +115,9 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
             continue
         if ranked is None and ranking is not None and shown is not None:
             ranked = [shown[i] for i in ranking if 0 <= i < len(shown)]
-        sys_ranked = [cand_sys.get(c, -1) for c in (ranked or [])]
-        sys_ranked = [s for s in sys_ranked if s >= 0]
+        sys_ranked, tied = ranked_with_ties(ranked or [], merged, cand_sys)
         rows.append(sys_ranked)
+        ties_col.append(tied)
         shown_col.append([s for s in (cand_sys.get(c, -1) for c in (shown or [])) if s >= 0])
         raters_col.append(r)
         items_col.append(item_index[iid])
@@ -120,15 +128,18 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
     m = len(rows)
     width = max([len(x) for x in rows] + [1])
     arr = np.full((m, width), -1, dtype=np.int64)
+    ties = np.zeros((m, width), dtype=bool)
     for k, x in enumerate(rows):
         arr[k, : len(x)] = x
+        ties[k, : len(x)] = ties_col[k]
     swidth = max([len(x) for x in shown_col] + [1])
     sh = np.full((m, swidth), -1, dtype=np.int64)
     for k, x in enumerate(shown_col):
         sh[k, : len(x)] = x
     data = RankingData(rankings=arr, raters=np.asarray(raters_col, dtype=np.int64),
                        items=np.asarray(items_col, dtype=np.int64), n_systems=n, n_raters=len(raters),
-                       n_items=len(items), shown=sh, seconds=np.asarray(secs, dtype=float))
+                       n_items=len(items), shown=sh, seconds=np.asarray(secs, dtype=float),
+                       ties=ties if ties.any() else None)
 
     metrics = _load_metrics(study, item_index, sys_index, len(items), n, fp)
     fp.update(json.dumps({"systems": [(s.id, s.name, s.kind) for s in systems], "params": params,
@@ -137,6 +148,35 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
                      task_ids=task_ids, status_counts=dict(status_counts), attention=dict(attention),
                      per_rater_status={k: dict(v) for k, v in per_rater.items()}, metrics=metrics,
                      fingerprint=fp.hexdigest(), params=params)
+
+
+def candidate_groups(cands) -> dict:
+    """{candidate id: [system index, ...]} from (id, system index, merged_into id) rows: each candidate's own
+    system, then those of the candidates merged into it (sorted). Systems outside the results (-1) are dropped."""
+    groups = {cid: [s] if s >= 0 else [] for cid, s, _ in cands}
+    extra: dict = defaultdict(list)
+    for cid, s, into in cands:
+        if into is not None and into in groups and s >= 0:
+            extra[into].append(s)
+    for cid, more in extra.items():
+        groups[cid] = groups[cid] + sorted(set(more) - set(groups[cid]))
+    return groups
+
+
+def ranked_with_ties(ranked, groups: dict, cand_sys: dict) -> tuple[list[int], list[bool]]:
+    """Ranked candidate ids → (system indices best-first, tie flags): a merged candidate's systems share its
+    place. A task that listed a merged candidate itself (a legacy import that showed both) ranks it where it
+    was put, not in the tie."""
+    out, tied, seen = [], [], set()
+    listed = {cand_sys.get(c, -1) for c in ranked}
+    for c in ranked:
+        own = cand_sys.get(c, -1)
+        members = [s for s in groups.get(c, [own]) if s >= 0 and s not in seen and (s == own or s not in listed)]
+        for k, s in enumerate(members):
+            out.append(s)
+            tied.append(k > 0)
+            seen.add(s)
+    return out, tied
 
 
 def _load_metrics(study, item_index, sys_index, n_items, n, fp):

@@ -107,6 +107,7 @@ class CandidateAdmin(StudyScopedAdmin, admin.ModelAdmin):
     list_filter = ["system", "item__study"]
     search_fields = ["text", "item__external_id", "system__name"]
     raw_id_fields = ["item", "motion"]
+    readonly_fields = ["merged_into"]  # set by backend/studies/duplicates.py, and by the study's setting
     list_select_related = ["item__study", "system", "motion"]
 
     @admin.display(description="caption")

@@ -13,7 +13,8 @@ PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}
 # Fields shown in groups on the create/edit page, in tab order.
 FIELDSETS = [
     ("Basics", ["kind", "title", "slug", "instructions", "consent_text"]),
-    ("Design", ["candidates_per_item", "ratings_per_item", "items_per_assignment", "min_seconds",
+    ("Design", ["candidates_per_item", "keep_duplicate_candidates", "ratings_per_item", "items_per_assignment",
+                "min_seconds",
                 "show_submit_countdown", "require_full_playback", "assignment_timeout_minutes", "seed"]),
     ("Qualification (“master” raters)", ["requires_qualification", "quiz_size", "quiz_pass_fraction",
                                         "qualify_min_approval_rate", "qualify_min_approved_tasks"]),
@@ -26,7 +27,7 @@ CODE_RE = re.compile(r"[A-Za-z0-9_-]+")
 RESERVED_SLUGS = {"new"}  # /studies/new/ is the create page
 
 # What cannot change once raters may have seen the study (their tasks were built from these).
-LOCKED_WHEN_LIVE = ["kind", "slug", "candidates_per_item", "seed"]
+LOCKED_WHEN_LIVE = ["kind", "slug", "candidates_per_item", "keep_duplicate_candidates", "seed"]
 
 
 class StudyForm(forms.ModelForm):
@@ -56,6 +57,7 @@ class StudyForm(forms.ModelForm):
             "qualify_min_approval_rate": "Or qualified by an approval rate of at least",
             "qualify_min_approved_tasks": "… over at least this many reviewed tasks",
             "max_failed_checks": "Failed checks that end an assignment",
+            "keep_duplicate_candidates": "Keep duplicate candidates apart (raters see the same candidate twice)",
             "completion_code": "Completion code: completed",
             "code_failed_attention": "Completion code: failed attention check",
             "code_no_consent": "Completion code: no consent",

@@ -109,6 +109,11 @@ class Study(models.Model):
         default=False, help_text="Raters see when Submit becomes possible (a countdown to the minimum time) and an earlier "
                                  "submission is refused and kept, not rejected. Off: the paper's silent rule (docs/platform.md).")
     assignment_timeout_minutes = models.PositiveIntegerField(default=60, help_text="Unfinished tasks return to the pool after this.")
+    # Identical candidates of one item (backend/studies/duplicates.py): off, they are merged and shown once.
+    keep_duplicate_candidates = models.BooleanField(
+        default=False, help_text="Show identical candidates of an item (the same caption once normalised, the same "
+                                 "motion file) separately. Off (recommended): raters see one of them and its rank is "
+                                 "credited to every system that produced it.")
 
     # Qualification ("master"): pass the quiz built from gold items, or an approval record.
     requires_qualification = models.BooleanField(default=False)
@@ -177,6 +182,9 @@ class Candidate(models.Model):
     system = models.ForeignKey(System, on_delete=models.PROTECT, related_name="candidates")
     text = models.TextField(blank=True)
     motion = models.ForeignKey(MotionClip, null=True, blank=True, on_delete=models.PROTECT, related_name="candidates")
+    # Set when this candidate is identical to another candidate of the same item (backend/studies/duplicates.py):
+    # raters see only that one, and the rank it gets is credited to this candidate's system too.
+    merged_into = models.ForeignKey("self", null=True, blank=True, on_delete=models.SET_NULL, related_name="merged")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:

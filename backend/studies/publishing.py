@@ -7,6 +7,7 @@ from django.db import transaction
 from django.db.models import Count, Q
 from django.utils import timezone
 
+from backend.studies import duplicates
 from backend.studies.models import Item, Study, System
 from backend.studies.ordering import natural_key
 
@@ -57,14 +58,40 @@ def structure_problems(study: Study) -> list[str]:
     two_gt = [i.external_id for i in items if i.n_gt > 1]
     if two_gt:
         problems.append(_listed(f"{len(two_gt)} item(s) have more than one ground-truth candidate", two_gt))
+    if not study.keep_duplicate_candidates:
+        twice = duplicates.report(study)["shown_twice"]
+        if twice:
+            what = "caption" if study.kind == Study.Kind.CAPTION_RANKING else "motion"
+            problems.append(_listed(f"{len(twice)} item(s) would show the same {what} twice (press “Merge identical "
+                                    f"candidates” to show it once and credit every system, or keep them apart with "
+                                    f"the setting “keep duplicate candidates”)", [str(d) for d in twice]))
     if study.ratings_per_item < 1:
         problems.append("ratings per item must be at least 1")
+    problems += settings_problems(study, items)
     if study.provider == Study.Provider.PROLIFIC:
         missing = [outcome for outcome, code in (("completed", study.completion_code),
                                                  ("failed attention check", study.code_failed_attention),
                                                  ("no consent", study.code_no_consent)) if not code]
         if missing:
             problems.append("Prolific studies need a completion code per outcome; missing: " + ", ".join(missing))
+    return problems
+
+
+def settings_problems(study: Study, items) -> list[str]:
+    """Design settings the study's items cannot meet (the rater's introduction would promise what the pool
+    cannot give)."""
+    problems = []
+    rated = sum(1 for i in items if not i.is_gold)
+    if study.items_per_assignment > rated:
+        gold = len(items) - rated
+        problems.append(f"each assignment is set to {study.items_per_assignment} items, but the study has only "
+                        f"{rated} item(s) to rate{f' ({gold} gold item(s) are quiz questions only)' if gold else ''}, "
+                        f"and a rater never rates an item twice: set “items per assignment” to at most {rated} or "
+                        f"import more items")
+    if study.min_seconds >= study.assignment_timeout_minutes * 60:
+        problems.append(f"the minimum of {study.min_seconds} s per task is not shorter than the assignment timeout "
+                        f"({study.assignment_timeout_minutes} min), so no task could be submitted in time: lower the "
+                        f"minimum or raise the timeout")
     return problems
 
 

@@ -9,7 +9,7 @@ from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_POST
 
-from backend.studies import access, previews, publishing
+from backend.studies import access, duplicates, previews, publishing
 from backend.studies.access import EDIT, OWN, VIEW, researcher_required, study_view
 from backend.studies.forms import ImportForm, StudyForm
 from backend.studies.imports import applying, problems, staging
@@ -48,7 +48,10 @@ def study_edit(request, study):
     form = StudyForm(request.POST or None, instance=study)
     if request.method == "POST" and form.is_valid():
         study = form.save()
-        messages.success(request, "Saved.")
+        changed = duplicates.apply_setting(study) if "keep_duplicate_candidates" in form.changed_data else 0
+        messages.success(request, "Saved." + (f" {changed} identical candidate{'s are' if changed != 1 else ' is'} now "
+                                               + ("shown separately." if study.keep_duplicate_candidates else
+                                                  "merged into one shown candidate.") if changed else ""))
         return redirect("studies:detail", slug=study.slug)
     return render(request, "studies/form.html", {"form": form, "study": study, "creating": False})
 
@@ -94,6 +97,7 @@ def study_detail(request, study):
         "builtin_systems": System.objects.filter(kind=System.Kind.BUILTIN),
         "links": rater_links(request, study),
         "problems": publishing.structure_problems(study) if can_publish else [],
+        "duplicates": duplicates.report(study),
         "can_publish": can_publish,
         "can_import": can_publish,
         "can_edit": can_edit,
@@ -162,6 +166,24 @@ def study_gold(request, study):
     messages.success(request, f"Saved: {n} gold item(s) for the qualification quiz.")
     page = request.POST.get("page", "")
     return redirect(reverse("studies:detail", args=[slug]) + (f"?page={page}" if page.isdigit() else ""))
+
+
+@require_POST
+@study_view(EDIT)
+def study_merge_duplicates(request, study):
+    """Merge the identical candidates of every item (the study page's button when some are shown twice)."""
+    if study.status not in (Study.Status.DRAFT, Study.Status.READY):
+        messages.error(request, f"The study is {study.get_status_display().lower()}: what its items show can only "
+                                "change before it is published.")
+    elif study.keep_duplicate_candidates:
+        messages.error(request, "This study keeps identical candidates apart (setting “keep duplicate candidates”); "
+                                "turn the setting off to merge them.")
+    else:
+        n = duplicates.merge_duplicates(Item.objects.filter(study=study, check_kind=""))
+        messages.success(request, f"Merged {n} identical candidate{'s' if n != 1 else ''}: each is shown once and its "
+                                  "rank is credited to every system that produced it." if n else
+                         "No identical candidates to merge.")
+    return redirect(reverse("studies:detail", args=[study.slug]) + "#ready-h")
 
 
 @require_POST
@@ -259,6 +281,8 @@ def study_import_confirm(request, study):
         return redirect("studies:import", slug=slug)
     staging.discard_staged(request.session, token)
     previews.queue_study_previews(study)
+    merged = (f" {counts['merged']} identical candidate(s) merged: each is shown once and credited to every system "
+              "that produced it (listed on the study page)." if counts.get("merged") else "")
     messages.success(request, f"Imported {name}: {counts['items']} item(s), {counts['candidates']} candidate(s), "
-                              f"{counts['clips']} motion clip(s), {counts['systems']} new system(s).")
+                              f"{counts['clips']} motion clip(s), {counts['systems']} new system(s).{merged}")
     return redirect("studies:detail", slug=slug)

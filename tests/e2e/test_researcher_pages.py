@@ -69,6 +69,10 @@ def test_researcher_creates_imports_and_publishes(page, live_server, researcher,
     expect(page.locator("#link-1")).to_have_value(re.compile(rf"{re.escape(base)}/r/walking-captions/\?invite=.+"))
 
     page.locator("#publish").click()
+    # Publish asks for confirmation on a summary: 2 items × 1 rating, 2 items per rater: 1 rater.
+    expect(page.locator("#publish-summary [data-key=raters]")).to_contain_text("1")
+    expect(page.locator("#publish-duplicates")).to_contain_text("every item shows distinct candidates")
+    page.locator("#publish-confirm").click()
     expect(page.locator("#study-status")).to_have_text("Live")
     screenshot("researcher-study-live")
     page.get_by_role("link", name="Progress").click()

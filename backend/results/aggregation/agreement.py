@@ -170,7 +170,10 @@ class PositionBias:
 
 
 def position_bias(data: RankingData) -> PositionBias | None:
-    """Uses complete rankings whose shown order has the modal length (display indices comparable)."""
+    """Uses complete rankings whose shown order has the modal length (display indices comparable).
+
+    The rank is the candidate's place among the candidates shown (1..L). A merged candidate stands for several
+    tied systems; `shown` names one of them (its own system), and its place counts once."""
     if data.shown is None or data.m == 0:
         return None
     shown = data.shown
@@ -178,14 +181,20 @@ def position_bias(data: RankingData) -> PositionBias | None:
     if not len(L_shown):
         return None
     L = int(np.bincount(L_shown).argmax())
-    mask = (L_shown == L) & (data.lengths == L)
+    n_groups = data.lengths - (0 if data.ties is None else data.ties.sum(axis=1))
+    mask = (L_shown == L) & (n_groups == L)
     if L < 2 or not mask.any():
         return None
-    pos = data.positions[mask]
     sh = shown[mask][:, :L]
-    rank_at = np.take_along_axis(pos, sh, axis=1)      # (r, L): rank given to the candidate at display k
+    placed = np.take_along_axis(data.shared_positions[mask], np.maximum(sh, 0), axis=1)
+    keep = np.isfinite(placed).all(axis=1)            # every shown candidate is in the ranking
+    if not keep.any():
+        return None
+    placed = placed[keep]
+    # (r, L): rank given to the candidate at display k, among the shown candidates
+    rank_at = 1.0 + (placed[:, None, :] < placed[:, :, None]).sum(axis=2)
     first = (rank_at == 1).sum(axis=0)
-    m = int(mask.sum())
+    m = int(keep.sum())
     chi = stats.chisquare(first) if m >= 1 else None
     return PositionBias(n_rankings=m, n_positions=L, first_share=first / m, mean_rank=rank_at.mean(axis=0),
                         expected_first=1 / L, chi2=float(chi.statistic) if chi is not None else float("nan"),

@@ -4,6 +4,11 @@ Every statistic here is linear in per-ranking indicator features, so it is compu
 rankings (at most n! of them) and a weight per distinct ranking. The same code then serves the full data
 (weights = multiplicities) and a whole block of bootstrap resamples at once (weights (B, U)) with a
 single matrix product.
+
+Ties (systems sharing one merged candidate's place, docs/results.md "Merged candidates"): the rank histogram
+counts the shared rank (each tied system at the group's best place: 1, 2, 2, 4); mean rank, Borda and win
+rates average over the orderings of the tie: the mid-rank (1, 2.5, 2.5, 4), half a point of Borda for each
+system tied with, half a win each way in a tied pair (so W_ab + W_ba = 1 still holds).
 """
 from __future__ import annotations
 
@@ -12,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from .data import RankingData
+from .data import RankingData, tie_ranks
 
 
 @dataclass(frozen=True)
@@ -22,12 +27,13 @@ class Patterns:
     rows     (U, L) distinct rankings (-1 padded)
     inverse  (m,) index of each ranking's row in `rows`
     counts   (U,) multiplicity of each row
-    hist     (U, n*n) one-hot of (system j, position k)
-    pos      (U, n) 1-based position of each system, 0 where not listed
+    hist     (U, n*n) one-hot of (system j, position k): the shared position for tied systems
+    pos      (U, n) 1-based position of each system (mid-rank when tied), 0 where not listed
     present  (U, n) 1 where listed
-    points   (U, n) Borda points: number of listed systems ranked below j
-    wins     (U, n*n) wins[a*n+b] = 1 when a is listed above b
+    points   (U, n) Borda points: number of listed systems ranked below j, ½ for each one tied with j
+    wins     (U, n*n) wins[a*n+b] = 1 when a is listed above b, ½ when they are tied
     both     (U, n*n) 1 when a and b are both listed (a != b)
+    ties     (U, L) bool or None: the rows' tie flags (RankingData.ties)
     """
 
     n: int
@@ -40,6 +46,7 @@ class Patterns:
     points: np.ndarray
     wins: np.ndarray
     both: np.ndarray
+    ties: np.ndarray | None = None
     _sp: dict = field(default_factory=dict, repr=False, compare=False)
 
     def rmul(self, w: np.ndarray, name: str) -> np.ndarray:
@@ -75,28 +82,37 @@ def patterns(data: RankingData) -> Patterns:
     if "patterns" in data._cache:
         return data._cache["patterns"]
     n = data.n_systems
+    L = data.rankings.shape[1]
+    ties = None
     if data.m:
-        rows, inverse, counts = np.unique(data.rankings, axis=0, return_inverse=True, return_counts=True)
+        # Distinct (ranking, tie flags) rows: the flags ride along as extra columns.
+        key = data.rankings if data.ties is None else np.hstack([data.rankings, data.ties.astype(np.int64)])
+        rows, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
         inverse = inverse.reshape(-1)
+        if data.ties is not None:
+            rows, ties = rows[:, :L], rows[:, L:].astype(bool)
     else:
-        rows = np.zeros((0, data.rankings.shape[1]), dtype=np.int64)
+        rows = np.zeros((0, L), dtype=np.int64)
         inverse = np.zeros(0, dtype=np.int64)
         counts = np.zeros(0, dtype=np.int64)
     U = rows.shape[0]
+    shared_col, mid_col = tie_ranks(rows, ties)
     pos = np.zeros((U, n))
+    shared = np.zeros((U, n))
     r_idx, k_idx = np.nonzero(rows >= 0)
-    pos[r_idx, rows[r_idx, k_idx]] = k_idx + 1
+    pos[r_idx, rows[r_idx, k_idx]] = mid_col[r_idx, k_idx]
+    shared[r_idx, rows[r_idx, k_idx]] = shared_col[r_idx, k_idx]
     present = (pos > 0).astype(float)
     length = present.sum(axis=1, keepdims=True)
     points = np.where(present > 0, length - pos, 0.0)
     hist = np.zeros((U, n * n))
-    hist[r_idx, rows[r_idx, k_idx] * n + k_idx] = 1.0
+    hist[r_idx, rows[r_idx, k_idx] * n + shared_col[r_idx, k_idx].astype(np.int64) - 1] = 1.0
     pa = pos[:, :, None]
     pb = pos[:, None, :]
     both = (present[:, :, None] * present[:, None, :]) * (1 - np.eye(n))[None]
-    wins = both * (pa < pb)
+    wins = both * ((pa < pb) + 0.5 * (pa == pb))
     p = Patterns(n=n, rows=rows, inverse=inverse, counts=counts.astype(float), hist=hist, pos=pos,
-                 present=present, points=points, wins=wins.reshape(U, n * n), both=both.reshape(U, n * n))
+                 present=present, points=points, wins=wins.reshape(U, n * n), both=both.reshape(U, n * n), ties=ties)
     data._cache["patterns"] = p
     return p
 
@@ -114,7 +130,8 @@ def count_stats(p: Patterns, w: np.ndarray) -> dict:
     appear = p.rmul(w, "present")
     hist = p.rmul(w, "hist").reshape(*lead, n, n)
     wins = p.rmul(w, "wins").reshape(*lead, n, n)
-    both = p.rmul(w, "both").reshape(*lead, n, n)
+    # #(a and b both listed) = wins_ab + wins_ba (ties count ½ each way): one sparse product fewer.
+    both = wins + np.swapaxes(wins, -1, -2)
     points = p.rmul(w, "points")
     return {
         "appearances": appear,
@@ -130,7 +147,8 @@ def count_stats(p: Patterns, w: np.ndarray) -> dict:
 
 
 def rank_histogram(data: RankingData) -> np.ndarray:
-    """(n, n) share of the rankings listing system j that put it at position k+1 (NaN: never listed)."""
+    """(n, n) share of the rankings listing system j that put it at position k+1 (NaN: never listed); tied
+    systems count at their shared position (the best place of the tie)."""
     p = patterns(data)
     return count_stats(p, p.counts)["hist_share"]
 
@@ -141,15 +159,15 @@ def mean_rank(data: RankingData) -> np.ndarray:
 
 
 def borda(data: RankingData) -> np.ndarray:
-    """Borda score B_j = sum over rankings of the number of listed systems ranked below j
-    (= sum of n - rank_j for complete rankings)."""
+    """Borda score B_j = sum over rankings of the number of listed systems ranked below j, plus ½ for each
+    system tied with j (= sum of n - rank_j for complete rankings, rank_j the mid-rank when tied)."""
     p = patterns(data)
     return count_stats(p, p.counts)["borda"]
 
 
 def win_matrix(data: RankingData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(wins, pairs, rate): wins[a, b] = #(a above b), pairs[a, b] = #(a and b both listed),
-    rate = wins / pairs (NaN where the pair was never compared and on the diagonal).
+    """(wins, pairs, rate): wins[a, b] = #(a above b) + ½ #(a tied with b), pairs[a, b] = #(a and b both
+    listed), rate = wins / pairs (NaN where the pair was never compared and on the diagonal).
     Every ranking contributes all the pairs it determines; rate[a, b] + rate[b, a] = 1."""
     p = patterns(data)
     s = count_stats(p, p.counts)

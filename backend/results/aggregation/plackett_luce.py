@@ -1,24 +1,68 @@
 """Plackett–Luce worths.
 
-The point estimate is `choix.ilsr_rankings` (I-LSR maximum likelihood). Bootstrap refits use
-`ilsr_batched`, the same I-LSR iteration (same Markov chain, same alpha regularisation, same convergence
+The point estimate is the fixed point of `choix.ilsr_rankings` (I-LSR maximum likelihood), computed by
+Newton's method over the distinct choice sets (`choice_sets.newton`, checked against choix in the tests;
+choix itself if Newton does not converge). Bootstrap refits use the same Newton solver, or `ilsr_batched`, the same I-LSR iteration (same Markov chain, same alpha regularisation, same convergence
 test) written for *weighted distinct* rankings and vectorised over a block of resamples, warm-started
 from the full-data fit. Tests check that both give the same answer.
 
 Identification: log-worths θ are centred (Σθ = 0 over the fitted systems); the worth share
 softmax(θ) is P(system ranked first) under the model.
+
+Ties (systems sharing one merged candidate's place): a tied ranking contributes the *average* of the
+log-likelihoods of the orderings that break its ties, ℓ = (1/|O|) Σ_{o ∈ O} log P_PL(o), O every ordering
+of each tie group (2 for a pair). This is the likelihood of the data in which each such ranking is replaced
+by all of its orderings with weight 1/|O|, so the weighted I-LSR below fits it exactly (choix has no weights),
+and a pair's tie counts as half a win each way for the existence of the MLE. Groups with more than
+MAX_TIE_ORDERINGS orderings are averaged over that many seeded random orderings instead.
 """
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 
 import choix
 import numpy as np
+from scipy import sparse
 
 from .counts import Patterns, patterns
-from .data import RankingData
+from .data import RankingData, tie_groups
 
 DEFAULT_SPARSE_ALPHA = 0.01
+MAX_TIE_ORDERINGS = 720  # 6!: every ordering of ties among up to six systems
+
+
+def tie_orderings(rows: np.ndarray, ties: np.ndarray | None, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every ranking row with its ties broken every possible way.
+
+    Returns (orderings (V, L) -1 padded, source (V,) index of the row each came from, weight (V,) 1/|O| of its
+    row). Rows without ties come back as they are, with weight 1."""
+    rows = np.asarray(rows)
+    if ties is None or not np.any(ties):
+        return rows, np.arange(len(rows)), np.ones(len(rows))
+    rng = np.random.default_rng(seed)
+    out, src, wt = [], [], []
+    L = rows.shape[1]
+    for u, row in enumerate(rows):
+        groups = tie_groups(row, ties[u])
+        sizes = [len(g) for g in groups]
+        total = 1
+        for g in sizes:
+            total *= math.factorial(g)
+        if total <= MAX_TIE_ORDERINGS:
+            orders = [list(itertools.chain.from_iterable(p)) for p in
+                      itertools.product(*(itertools.permutations(g) for g in groups))]
+        else:
+            orders = [list(itertools.chain.from_iterable(rng.permutation(g).tolist() for g in groups))
+                      for _ in range(MAX_TIE_ORDERINGS)]
+        for o in orders:
+            padded = np.full(L, -1, dtype=np.int64)
+            padded[: len(o)] = o
+            out.append(padded)
+            src.append(u)
+            wt.append(1.0 / len(orders))
+    return np.asarray(out, dtype=np.int64).reshape(-1, L), np.asarray(src), np.asarray(wt)
 
 
 def strongly_connected(wins: np.ndarray) -> np.ndarray:
@@ -77,8 +121,19 @@ def fit(data: RankingData, alpha: float | None = None, sparse_alpha: float = DEF
     connected = bool(strongly_connected(wins))
     if alpha is None:
         alpha = 0.0 if connected else sparse_alpha
-    lists = _compact(data, systems)
-    theta = np.asarray(choix.ilsr_rankings(len(systems), lists, alpha=alpha, max_iter=max_iter, tol=tol))
+    if data.has_ties:  # the tie-averaged likelihood: weighted I-LSR over the orderings of each tie
+        theta, ok = ilsr_batched(lsr_design(p, systems), p.counts[None], alpha=alpha, max_iter=max_iter, tol=tol)
+        if not ok[0]:
+            raise RuntimeError(f"Did not converge after {max_iter} iterations")
+        theta = theta[0]
+    else:  # choix's I-LSR fixed point, by Newton over the distinct choice sets (choice_sets.py); choix if it fails
+        from . import choice_sets
+
+        theta, ok = choice_sets.newton(choice_sets.choice_design(p, systems), p.counts[None], alpha=alpha, tol=tol)
+        theta = theta[0]
+        if not ok[0]:
+            lists = _compact(data, systems)
+            theta = np.asarray(choix.ilsr_rankings(len(systems), lists, alpha=alpha, max_iter=max_iter, tol=tol))
     theta = theta - theta.mean()
     never_lost = [int(systems[j]) for j in range(len(systems)) if wins[:, j].sum() == 0]
     never_won = [int(systems[j]) for j in range(len(systems)) if wins[j, :].sum() == 0]
@@ -93,6 +148,8 @@ class LSRDesign:
     cols   (U, L) compact system index at each position, -1 padded
     valid  (U, L) bool
     E      (U*(L-1), k*k) indicator: entry (u, i) adds to chain[loser, winner] for winner at position i
+    expand (U_patterns, U) sparse or None: with ties, the rows here are the patterns' orderings, and a weight
+           vector over patterns becomes one over orderings as `weights @ expand` (see tie_orderings)
     """
 
     k: int
@@ -101,12 +158,16 @@ class LSRDesign:
     E: np.ndarray
     winner_ok: np.ndarray  # (U, L-1) positions that contribute (a winner with at least one loser after it)
     E_T: object = None     # sparse transpose of E (k*k, U*(L-1)); products with it never start BLAS threads
+    expand: object = None
 
 
 def lsr_design(p: Patterns, systems: np.ndarray) -> LSRDesign:
     lookup = -np.ones(p.n, dtype=np.int64)
     lookup[systems] = np.arange(len(systems))
-    rows = p.rows
+    rows, expand = p.rows, None
+    if p.ties is not None:
+        rows, src, wt = tie_orderings(p.rows, p.ties)
+        expand = sparse.csr_matrix((wt, (src, np.arange(len(src)))), shape=(p.U, len(src)))
     cols = np.where(rows >= 0, lookup[np.maximum(rows, 0)], -1)
     # Drop systems outside the fitted set, keeping order (left-justify).
     order = np.argsort(cols < 0, axis=1, kind="stable")
@@ -124,10 +185,9 @@ def lsr_design(p: Patterns, systems: np.ndarray) -> LSRDesign:
             u = np.flatnonzero(ok)
             E[u, i, cols[u, j], w[u]] += 1.0
             winner_ok[u, i] = True
-    from scipy import sparse
-
     E = E.reshape(U * Lm, k * k)
-    return LSRDesign(k=k, cols=cols, valid=valid, E=E, winner_ok=winner_ok, E_T=sparse.csr_matrix(E.T))
+    return LSRDesign(k=k, cols=cols, valid=valid, E=E, winner_ok=winner_ok, E_T=sparse.csr_matrix(E.T),
+                     expand=expand)
 
 
 def _exp_transform(theta):
@@ -149,11 +209,14 @@ def ilsr_batched(design: LSRDesign, weights: np.ndarray, initial: np.ndarray | N
                  alpha: np.ndarray | float = 0.0, max_iter: int = 500, tol: float = 1e-8) -> tuple[np.ndarray, np.ndarray]:
     """I-LSR for B weighted data sets at once.
 
-    weights (B, U) weight of each distinct ranking in each data set; initial (k,) or (B, k) warm start;
-    alpha scalar or (B,). Returns (theta (B, k) centred, converged (B,) bool).
+    weights (B, U) weight of each distinct ranking in each data set (with ties: of each pattern, spread over
+    its orderings by design.expand); initial (k,) or (B, k) warm start; alpha scalar or (B,).
+    Returns (theta (B, k) centred, converged (B,) bool).
     Identical to choix.ilsr_rankings on the data set expanded by its (integer) weights.
     """
     weights = np.atleast_2d(np.asarray(weights, dtype=float))
+    if design.expand is not None:
+        weights = np.asarray((design.expand.T @ weights.T).T)
     B, U = weights.shape
     k = design.k
     theta = np.zeros((B, k)) if initial is None else np.broadcast_to(np.asarray(initial, float), (B, k)).copy()

@@ -11,7 +11,7 @@ from .counts import count_stats, patterns, per_item_mean_ranks
 from .data import RankingData
 from .metrics import metric_agreement
 
-VERSION = 1
+VERSION = 2  # 2: ties from merged candidates (docs/results.md, "Merged candidates")
 
 
 def clean(x):
@@ -55,6 +55,7 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
     out["n_complete"] = int(complete.sum())
     out["n_partial"] = int(data.m - complete.sum())
     out["n_too_short"] = int((lengths < 2).sum())
+    out["n_tied"] = int(data.tied_rankings.sum())
 
     if data.m == 0:
         msgs.append({"level": "info", "key": "no_rankings", "text": "No accepted rankings yet, so there is nothing to aggregate."})
@@ -83,6 +84,14 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
                              "systems, e.g. from an import). They count towards the rank histogram, mean rank "
                              "(position within the list), Borda (systems beaten), win rates and PL; the rank-based "
                              f"tests and agreement statistics use the {out['n_complete']} complete rankings only."})
+
+    if out["n_tied"]:
+        msgs.append({"level": "info", "key": "ties",
+                     "text": f"{out['n_tied']} of {data.m} rankings rank a merged candidate: several systems produced "
+                             "the same candidate, raters saw it once, and its place is shared by those systems as a "
+                             "tie. The rank histogram counts each of them at the shared (best) place of the tie; mean "
+                             "rank uses the tie's mid-rank, Borda and win rates count half a point per tied pair, and "
+                             "Plackett–Luce averages the likelihood over the orderings of the tie."})
 
     fit = plackett_luce.fit(data, sparse_alpha=sparse_alpha)
     boot = bootstrap.cluster_bootstrap(data, n_boot=n_boot, scheme=scheme, seed=seed, fit=fit, level=level,

@@ -7,6 +7,7 @@ import numpy as np
 from django.core.files.base import ContentFile
 from django.db import IntegrityError, transaction
 
+from backend.studies import duplicates
 from backend.studies.models import Candidate, Item, MotionClip, Study, System
 
 from .plan import Clip, ImportPlan, Problem
@@ -70,16 +71,19 @@ def apply_plan(plan: ImportPlan) -> dict:
                     raise StaleImport(f"item “{item_id}” got a motion since the preview")
                 item.motion = _store_clip(clip, saved_files)
                 item.save(update_fields=["motion"])
+            touched = set()
             for c in plan.candidates:
                 motion = _store_clip(c.motion, saved_files) if c.motion else None
                 Candidate.objects.create(item=items[c.item_id], system=systems[c.system], text=c.text, motion=motion)
+                touched.add(items[c.item_id].pk)
+            merged = duplicates.merge_duplicates(touched)  # identical candidates are shown once (setting permitting)
     except (IntegrityError, KeyError) as exc:
         _delete_files(saved_files)
         raise StaleImport(f"the study changed since the preview ({exc}); upload the file again") from exc
     except BaseException:
         _delete_files(saved_files)
         raise
-    return plan.counts()
+    return {**plan.counts(), "merged": merged}
 
 
 def _delete_files(files):

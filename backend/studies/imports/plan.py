@@ -98,6 +98,9 @@ class ImportPlan:
     new_systems: dict[str, str] = field(default_factory=dict)  # name -> kind
     reused_systems: dict[str, str] = field(default_factory=dict)  # name -> kind
     unchanged: list[str] = field(default_factory=list)  # notes: rows that match what is stored already
+    # Identical candidates this import leaves in an item (backend/studies/duplicates.py): merged when applied,
+    # unless the study keeps them apart. Notes, not problems.
+    duplicates: list = field(default_factory=list)
     problems: list[Problem] = field(default_factory=list)
 
     @property

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from django.conf import settings
 
+from backend.studies import duplicates
 from backend.studies.models import Candidate, Item, Study, System
 
 from .plan import (
@@ -192,6 +193,13 @@ class _Builder:
             if len(gts) > 1:
                 self.problem(cands[-1].where, f"item “{item_id}” would have {len(gts)} ground-truth candidates "
                                               f"({', '.join(gts)}); keep one")
+        plan.duplicates = duplicates.planned_groups(self.study, {
+            item_id: [duplicates.Entry(key=duplicates.content_key(self.study.kind, c.text,
+                                                                  c.motion.sha256 if c.motion else None),
+                                       system=c.system, system_kind=self.system_kind(c.system), order=(1, k),
+                                       label=c.text if self.caption else f"motion from {c.where}")
+                      for k, c in enumerate(cands)]
+            for item_id, cands in per_item.items()})
         # Systems only referenced by rows that failed are not created.
         used = {c.system for c in kept}
         plan.new_systems = {k: v for k, v in plan.new_systems.items() if k in used}

@@ -95,7 +95,7 @@ def test_motion_checks_frozen_reversed_and_mirrored_only_when_a_side_is_named():
 
 
 def test_publishing_runs_prepare_launch_and_goes_live():
-    study = live_study(status=Study.Status.DRAFT, n_items=3, attention_check_rate=0.2)
+    study = live_study(status=Study.Status.DRAFT, n_items=3, attention_check_rate=0.2, items_per_assignment=3)
     assert launch.publish(study) == []
     study.refresh_from_db()
     assert study.status == Study.Status.LIVE and pool.check_items(study).exists()

@@ -1,4 +1,6 @@
 """Small helpers for driving the import pages through the test client."""
+import uuid
+
 from django.core.files.uploadedfile import SimpleUploadedFile
 from django.urls import reverse
 
@@ -24,7 +26,8 @@ def snapshot():
     return (Item.objects.count(), Candidate.objects.count(), System.objects.count(), MotionClip.objects.count())
 
 
-def clip_record(source="x.npy"):
-    """A MotionClip row without a file, for caption tests that do not need real media."""
+def clip_record(source="x.npy", sha256=None):
+    """A MotionClip row without a file, for caption tests that do not need real media. Each gets its own
+    content hash (distinct motions) unless `sha256` says otherwise."""
     return MotionClip.objects.create(joints=f"clips/{source}", n_frames=40, n_joints=22, fps=20.0, source=source,
-                                     sha256="0" * 64)
+                                     sha256=sha256 or uuid.uuid4().hex * 2)

@@ -11,7 +11,7 @@ pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
 @pytest.fixture
 def study(make_study):
-    study = make_study(slug="adm", candidates_per_item=2)
+    study = make_study(slug="adm", candidates_per_item=2, items_per_assignment=2)
     gt = System.objects.create(name="ground_truth", kind="ground_truth")
     other = System.objects.create(name="tm2t")
     for ext in ("i0", "i1"):

@@ -23,8 +23,20 @@ def fill(study, n_items=2, n_cands=None, gt=True):
             Candidate.objects.create(item=item, system=system, **ckw)
 
 
+@pytest.fixture
+def make_study(make_study):
+    """These studies are small: one item per assignment unless a test says otherwise."""
+    def make(**fields):
+        fields.setdefault("items_per_assignment", 1)
+        return make_study(**fields)
+    return make
+
+
 def publish(rc, study):
-    r = rc.post(reverse("rating:publish", args=[study.slug]), follow=True)
+    """Open Publish's summary, then confirm it, as the researcher does."""
+    url = reverse("rating:publish", args=[study.slug])
+    summary = rc.get(url).context["summary"]
+    r = rc.post(url, {"confirm": "1", "summary": summary.fingerprint}, follow=True)
     study.refresh_from_db()
     return [str(m) for m in r.context["messages"]]
 
@@ -151,3 +163,58 @@ def test_gold_items_are_marked_on_the_study_page(rc, make_study):
     rc.post(reverse("studies:gold", args=["gold"]), {"listed": [i0.pk], "gold": []})
     i0.refresh_from_db()
     assert i0.is_gold
+
+
+def test_publish_refuses_settings_the_items_cannot_meet_and_asks_to_confirm_a_summary(rc, make_study):
+    """Issue 18, point 5: 3 items and 5 items per assignment promised raters 5 tasks and gave them 3."""
+    study = make_study(slug="three", candidates_per_item=2, items_per_assignment=5, ratings_per_item=2)
+    fill(study, n_items=3)
+    url = reverse("rating:publish", args=["three"])
+    # A POST that confirms nothing publishes nothing: it leads to the summary.
+    r = rc.post(url)
+    study.refresh_from_db()
+    assert r.status_code == 302 and r["Location"] == url and study.status == "draft"
+    html = rc.get(url).content.decode()
+    reason = ("each assignment is set to 5 items, but the study has only 3 item(s) to rate, and a rater never rates "
+              "an item twice: set “items per assignment” to at most 3 or import more items")
+    assert reason in html and 'id="publish-refused"' in html and 'id="publish-confirm"' not in html
+    assert publish(rc, study) == [f"Not published: {reason}."]
+    assert study.status == "draft"
+    # Gold items are quiz questions, not items to rate.
+    Item.objects.filter(external_id="i2").update(is_gold=True)
+    study.items_per_assignment = 3
+    study.save()
+    assert publishing.structure_problems(study) == [(
+        "each assignment is set to 3 items, but the study has only 2 item(s) to rate (1 gold item(s) are quiz "
+        "questions only), and a rater never rates an item twice: set “items per assignment” to at most 2 or import "
+        "more items")]
+    Item.objects.filter(external_id="i2").update(is_gold=False)
+
+    page = rc.get(url)
+    s = page.context["summary"]
+    assert (s.items, s.gold, s.ratings_per_item, s.ratings_wanted, s.tasks_per_assignment, s.raters_needed) == \
+        (3, 0, 2, 6, 3, 2)
+    # 2 s clips and 2 captions: 2 + 2 × 5 = 12 s, so the 20 s minimum; 3 tasks = 1 minute.
+    assert (s.seconds_per_task, s.minutes_per_rater) == (20.0, 1.0) and s.problems == []
+    html = page.content.decode()
+    assert 'id="publish-confirm"' in html and "about 1.0 min" in html and 'data-key="raters">2 ' in html
+    # A confirmation of another summary (the study changed since) is refused.
+    r = rc.post(url, {"confirm": "1", "summary": "0" * 32}, follow=True)
+    study.refresh_from_db()
+    assert study.status == "draft" and "changed since that summary" in str(next(iter(r.context["messages"])))
+    assert publish(rc, study) == ["The study is live: raters can start now."]
+
+
+def test_a_minimum_time_as_long_as_the_timeout_is_refused(rc, make_study):
+    study = make_study(slug="slow", candidates_per_item=2, min_seconds=120, assignment_timeout_minutes=2)
+    fill(study, n_items=1)
+    assert publishing.structure_problems(study) == [(
+        "the minimum of 120 s per task is not shorter than the assignment timeout (2 min), so no task could be "
+        "submitted in time: lower the minimum or raise the timeout")]
+
+
+def test_the_study_page_leads_to_the_summary(rc, make_study):
+    study = make_study(slug="lead", candidates_per_item=2)
+    fill(study, n_items=1)
+    html = rc.get(reverse("studies:detail", args=["lead"])).content.decode()
+    assert f'id="publish" href="{reverse("rating:publish", args=["lead"])}"' in html

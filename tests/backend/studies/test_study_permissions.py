@@ -57,7 +57,10 @@ def test_inactive_staff_is_refused(client, django_user_model, study):
 
 
 def test_actions_need_post(rc, study):
-    assert rc.get(reverse("rating:publish", args=["walks"])).status_code == 405
+    # GET on Publish is the summary to confirm: it changes nothing.
+    assert rc.get(reverse("rating:publish", args=["walks"])).status_code == 200
+    study.refresh_from_db()
+    assert study.status == "draft"
     assert rc.get(reverse("studies:close", args=["walks"])).status_code == 405
 
 
