@@ -14,8 +14,9 @@ Schemes
 - "rankings": whole rankings resampled as if independent (ignores clustering; for comparison).
 
 Speed: every counting statistic is linear in per-ranking features, so a block of resamples is a weight
-matrix (B, distinct rankings) times a feature matrix; the PL refits of a block run together in
-`plackett_luce.ilsr_batched`, warm-started from the full-data fit.
+matrix (B, distinct rankings) times a feature matrix; the PL refits of a block run together, warm-started
+from the full-data fit, as a batched Newton solve over the distinct choice sets (`choice_sets`; the same
+fixed point as choix's I-LSR), or with `plackett_luce.ilsr_batched` when there are too many choice sets.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import choice_sets
 from . import plackett_luce as pl
 from .counts import count_stats, patterns
 from .data import RankingData
@@ -103,7 +105,7 @@ def _run(data, p, fit, design, B, scheme, rng, chunk, sparse_alpha, tick, res):
             connected = pl.strongly_connected(wins)
             alpha = np.where(connected, fit.alpha, max(fit.alpha, sparse_alpha))
             res.n_with_prior += int((~connected & ~empty).sum())
-            theta_c, _ = pl.ilsr_batched(design, wp, initial=fit.theta, alpha=alpha)
+            theta_c, _ = choice_sets.solve(design, wp, initial=fit.theta, alpha=alpha)
             absent = s["appearances"][:, sysidx] <= 0
             e = np.exp(theta_c - theta_c.max(axis=1, keepdims=True))
             theta = np.full((b, n), np.nan)
@@ -155,7 +157,7 @@ def cluster_bootstrap(data: RankingData, n_boot: int = 1000, scheme: str = "rate
     p = patterns(data)
     if with_pl and fit is None:
         fit = pl.fit(data, sparse_alpha=sparse_alpha)
-    design = pl.lsr_design(p, fit.systems) if (with_pl and fit is not None) else None
+    design = choice_sets.solver_design(p, fit.systems) if (with_pl and fit is not None) else None
     res = BootstrapResult(n_boot=n_boot, scheme=scheme, level=level, seed=seed)
     n_corr = 0
     if scheme == "raters+items":
