@@ -13,7 +13,8 @@ logs=${MOTIONEVAL_LOG_DIR:-var/log}
 mkdir -p "$logs"
 declare -A names=()
 pids=()
-cleanup() { kill "${pids[@]}" 2>/dev/null || true; wait 2>/dev/null || true; }
+others=()  # one-off steps: stopped with the rest, not watched
+cleanup() { kill "${pids[@]}" "${others[@]}" 2>/dev/null || true; wait 2>/dev/null || true; }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 inst=${MOTIONEVAL_INSTALLATION:-motioneval}
@@ -36,7 +37,7 @@ start "gunicorn" "$logs/gunicorn.log" \
   .venv/bin/gunicorn backend.wsgi --bind "${HOST:-127.0.0.1}:${PORT:-8000}" --workers 2 --threads 4 --access-logfile -
 # The built-in systems are whatever checkpoints the batch worker reports (the demo models by default). A
 # one-off step, so it is not among the processes watched below.
-.venv/bin/python manage.py register_builtin_systems --wait 120 &
+.venv/bin/python manage.py register_builtin_systems --wait 120 & others+=($!)
 echo "MotionEval: $base/  researchers: $base/studies/  raters of the example study: $base/r/demo-captions/"
 echo "(Redis: $REDIS_URL; health: $base/health/; logs: $logs/; stays in the foreground, Ctrl-C stops everything)"
 set +e

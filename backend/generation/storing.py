@@ -17,6 +17,7 @@ from django.db.models import F
 from django.utils import timezone
 
 from backend.generation.models import GenerationBatch, GenerationJob
+from backend.studies.duplicates import merge_duplicates
 from backend.studies.models import Candidate, Item, MotionClip
 from worker.motion.io import MotionFormatError, validate_joints
 from worker.motion.skeleton import get_skeleton
@@ -115,6 +116,8 @@ def store(batch_id: int, result: dict) -> dict:
             # One INSERT per table: a row at a time was most of the storing time of a 32-motion batch on SQLite.
             MotionClip.objects.bulk_create(new_clips)  # sets their pks (RETURNING), which the candidates need
             Candidate.objects.bulk_create(new)  # unique (item, system) still guards against any double
+            if new:  # an item never shows the same caption (or motion) twice: identical ones are merged
+                merge_duplicates({c.item_id for c in new})
             batch.state, batch.stored_at, batch.error = GenerationBatch.State.STORED, timezone.now(), ""
             batch.worker = str(result.get("worker", ""))[:200]
             batch.save(update_fields=["state", "stored_at", "error", "worker"])

@@ -17,7 +17,7 @@ from backend.raters.models import Assignment, Task
 from backend.raters.ranking import RankingError, example, parse_ranking
 from backend.studies import access
 from backend.studies.access import study_view
-from backend.studies.models import Item, Study
+from backend.studies.models import Candidate, Item, Study
 
 NOT_OPEN = {
     Study.Status.CLOSED: ("This study is closed", "Thank you for your interest: this study no longer takes ratings."),
@@ -61,9 +61,12 @@ def rules(study: Study) -> list[tuple[str, str]]:
     n = study.candidates_per_item
     things = "descriptions" if study.kind == Study.Kind.CAPTION_RANKING else "motions"
     shown = "motion" if study.kind == Study.Kind.CAPTION_RANKING else "description"
+    # An item whose identical candidates were merged shows fewer than n (backend/studies/duplicates.py).
+    merged = Candidate.objects.filter(item__study=study, merged_into__isnull=False).exists()
+    count = f"up to {n} {things}, numbered from 0" if merged else f"{n} {things}, numbered 0–{n - 1}"
     out = [
         ("How to answer",
-         (f"For each {shown} you see {n} {things}, numbered 0–{n - 1} in a random order. Rank them from the most to the "
+         (f"For each {shown} you see {count} in a random order. Rank them from the most to the "
          f"least preferred by typing the numbers separated by commas, e.g. {example(n)}. Every number must appear exactly "
          "once; anything else is refused with a message and you can correct it.")),
         (f"At least {study.min_seconds} seconds per task",

@@ -80,7 +80,7 @@ def test_caption_study_is_filled_by_the_model_worker(services, researcher, clien
     study.refresh_from_db()
     assert study.status == Study.Status.READY
     html = client.get(f"/studies/{study.slug}/").content.decode()
-    assert "every item has its candidate" in html
+    assert "no item lacks it" in html
 
 
 @pytest.mark.previews

@@ -98,10 +98,12 @@ def test_job_endpoint_is_for_researchers_unless_the_job_has_no_study(owner, clie
     job, _ = _job_with_batch(study, system, items)
     # A study's job is for those who may view the study (docs/security.md): others are told there is none.
     assert client.get(f"/generation/jobs/{job.uid}.json").status_code == 404
-    demo = GenerationJob.objects.create(task_name="worker.generate", checkpoint="demo/t2m", total=1,
-                                        outputs=[{"request_id": "0", "clips": ["6f1c0b9e-1111-4a4a-9b9b-123456789abc"]}])
-    body = client.get(f"/generation/jobs/{demo.uid}.json").json()
-    assert body["outputs"][0]["clips"][0]["mclip"] == "/clips/6f1c0b9e-1111-4a4a-9b9b-123456789abc.mclip"
+    stored = {"checkpoint": "demo/t2m", "texts": [{"text": "a person walks",
+                                                   "motions": [{"clip": "6f1c0b9e-1111-4a4a-9b9b-123456789abc"}]}]}
+    demo = GenerationJob.objects.create(task_name="demo.generate", queue="interactive", checkpoint="demo/t2m",
+                                        total=1, outputs=[stored])
+    body = client.get(f"/generation/jobs/{demo.uid}.json").json()  # anyone holding a study-less job's id
+    assert body["outputs"] == [stored] and body["queue"] == "interactive"
     client.force_login(owner)
     body = client.get(f"/generation/jobs/{job.uid}.json").json()
     assert body["study"] == "m" and body["total"] == 1 and body["state"] == "queued"
