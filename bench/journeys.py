@@ -196,6 +196,7 @@ def main(argv=None) -> int:
             page.goto(f"{run.base}/demo/")
             page.fill("#prompt", "a person jumps forward twice then waves")
             page.evaluate(MEASURE, [1, 1])  # warm: bundle parsed, WebGL up, models loaded; untimed
+            generate_studies("warm")  # the batch worker loads its checkpoints on first use: untimed
             idle_first, uids = first_frames(page, range(100, 100 + args.requests))
             idle_describe = describe_round_trips(page, uids[:5], 1000)
             idle_gen, n_jobs = generate_studies("idle")

@@ -26,8 +26,11 @@ start() {
 }
 # Torch threads per model process: the classes share the cores, and one sample's model time is small.
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
+# Own processes keep a visitor's request from queueing behind a batch or a render; CPU priority keeps it from
+# waiting for the cores they are using (batch and render run niced, so the visitor and the web side go first).
+declare -A nice_of=([interactive]=0 [batch]=10 [render]=15)
 for class in interactive batch render; do
-  start "the $class worker" "$logs/$class.log" \
+  start "the $class worker" "$logs/$class.log" nice -n "${nice_of[$class]}" \
     .venv/bin/celery -A worker.celery_app worker -Q "$class" -c 1 -n "$class-$inst@%h" --loglevel=INFO
 done
 start "the web worker" "$logs/web.log" \

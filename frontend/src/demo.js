@@ -54,10 +54,10 @@ export async function api(url, { method = "GET", json, form } = {}) {
 
 const pending = (d) => d && (d.status === "queued" || d.status === "running");
 
-/** Poll a request until it finishes. The server never holds a poll open, so the page asks often at first
- * (a warm model answers in a fraction of a second) and less often the longer the request waits. */
+/** Poll a request until it finishes. The server never holds a poll open, so the page asks every 100 ms for the
+ * first 3 s (a warm model answers in a fraction of a second), then less and less often, up to once a second. */
 export function pollDelay(n) {
-  return Math.min(1000, 80 * 1.25 ** n);
+  return n < 30 ? 100 : Math.min(1000, 100 * 1.2 ** (n - 30));
 }
 
 export async function follow(data, onUpdate) {
