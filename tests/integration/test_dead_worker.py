@@ -43,9 +43,9 @@ def test_unreachable_broker_gives_503_and_queues_nothing(clip, broker, admin_cli
 
 
 def test_no_worker_on_the_queue_is_reported(clip, broker, redis_url, monkeypatch, client):
-    broker(redis_url)  # Redis is up, but no worker consumes `models` in this test
+    broker(redis_url)  # Redis is up, but no worker consumes `render` in this test
     previews.request_preview(clip)
     monkeypatch.setattr(previews, "STALL_SECONDS", 0)
     status = client.get(f"/clips/{clip.uid}/preview").json()
     assert status["state"] == "PENDING"
-    assert "No model worker is running" in status["error"]
+    assert "No render worker is running" in status["error"] and "-Q render" in status["error"]

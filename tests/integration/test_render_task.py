@@ -1,5 +1,5 @@
-"""The backend's preview request path against a real worker process: task by name, PROGRESS
-updates, files written where the backend will look for them."""
+"""The backend's preview request path against a real worker process: task by name on the `render` queue,
+PROGRESS updates, files written where the backend will look for them."""
 import time
 
 import numpy as np
@@ -15,7 +15,7 @@ def test_render_preview_through_a_real_worker(models_worker, tmp_path):
     np.save(joints_path, walking_figure("humanml3d", 40, speed=0.5))
     result = models_worker.send_task("worker.render_preview",
                                      args=[str(joints_path), "humanml3d", str(tmp_path / "previews" / "clip")],
-                                     kwargs={"formats": ["mp4", "png"], "size": 128}, queue="models")
+                                     kwargs={"formats": ["mp4", "png"], "size": 128}, queue="render")
     states, progress = set(), []
     deadline = time.time() + 180
     while not result.ready() and time.time() < deadline:
@@ -37,15 +37,16 @@ def test_bad_clip_is_a_clear_failure(models_worker, tmp_path):
     joints[1, 1, 1] = np.nan
     np.save(bad, joints)
     result = models_worker.send_task("worker.render_preview", args=[str(bad), "kit", str(tmp_path / "x")],
-                                     queue="models")
+                                     queue="render")
     with pytest.raises(ValueError, match="NaN"):
         result.get(timeout=60)
 
 
 @pytest.mark.django_db(transaction=True)
 def test_backend_request_preview_by_task_name(models_worker, redis_url, settings):
-    """backend.studies.previews sends the task by name with media-storage names; the worker resolves
-    them against the same media folder, and the clip's video URL then serves the MP4."""
+    """backend.studies.previews sends the task by name, on the render queue, with media-storage names; the
+    worker resolves them against the same media folder, and the clip's video URL then serves the MP4."""
+    import hashlib
     import io
 
     from django.core.files.base import ContentFile
@@ -64,7 +65,8 @@ def test_backend_request_preview_by_task_name(models_worker, redis_url, settings
     point_app_at(backend_app, redis_url)
     buf = io.BytesIO()
     np.save(buf, walking_figure("kit", 10))
-    clip = MotionClip(skeleton="kit", fps=12.5, n_frames=10, n_joints=21, sha256="0" * 64)
+    clip = MotionClip(skeleton="kit", fps=12.5, n_frames=10, n_joints=21,
+                      sha256=hashlib.sha256(buf.getvalue()).hexdigest())
     clip.joints.save("render-task-test.npy", ContentFile(buf.getvalue()), save=False)
     clip.save()
     try:
