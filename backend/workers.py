@@ -13,7 +13,7 @@ import time
 
 import redis
 
-from backend import celery_settings
+from worker import celery_config as celery_settings
 from backend.celery import app
 
 INTERACTIVE, BATCH, RENDER, WEB = (celery_settings.INTERACTIVE, celery_settings.BATCH, celery_settings.RENDER,

@@ -1,7 +1,6 @@
-"""The model workers' Celery settings, all from the environment.
-
-backend/celery_settings.py holds the same settings for the backend (which imports only worker.motion of the
-worker); a test checks that the two agree. docs/generation.md has the table of variables.
+"""The Celery settings of every process, the backend's web workers and gunicorn included, all from the
+environment. Standard library only (an import contract keeps it so): it is the one part of the worker besides
+worker.motion that the backend imports. docs/generation.md has the table of variables.
 
 Two installations may share one Redis: ``MOTIONEVAL_INSTALLATION`` prefixes every Redis key (queues, unacked
 messages, results) and names the control and event exchanges, so neither sees the other's tasks, workers or
@@ -16,6 +15,15 @@ REDIS_URL = os.environ.get("REDIS_URL", "redis://127.0.0.1:6379/0")
 # study's batch or a render (docs/generation.md): interactive (the demo), batch (studies), render (previews).
 INTERACTIVE, BATCH, RENDER, WEB = "interactive", "batch", "render", "web"
 MODEL_QUEUES = (INTERACTIVE, BATCH, RENDER)
+# Where each task goes unless the sender names a queue, keyed on the real task names (a test checks that every
+# registered task has a route). The backend names the queue of every model message (a demo request is
+# interactive, a study's batch is batch), so one task serves either class.
+ROUTES = {"worker.render_preview": {"queue": RENDER}, "worker.ping": {"queue": BATCH},
+          "worker.generate": {"queue": BATCH}, "worker.describe": {"queue": BATCH},
+          "demo.generate": {"queue": INTERACTIVE}, "demo.describe": {"queue": INTERACTIVE},
+          "demo.token_gallery": {"queue": INTERACTIVE},
+          "generation.store_batch": {"queue": WEB}, "generation.batch_failed": {"queue": WEB},
+          "backend.results.aggregate_study": {"queue": WEB}}
 
 
 def _seconds(name: str, default: float) -> float:
@@ -51,9 +59,7 @@ def settings(default_queue: str) -> dict:
         "task_default_queue": default_queue,
         # Defaults only: the backend names the queue of every model message (a demo request is interactive,
         # a study's batch is batch), so one task serves either class.
-        "task_routes": {"worker.render_preview": {"queue": RENDER}, "demo.*": {"queue": INTERACTIVE},
-                        "worker.*": {"queue": BATCH}, "generation.*": {"queue": WEB},
-                        "studies.*": {"queue": WEB}, "results.*": {"queue": WEB}},
+        "task_routes": ROUTES,
         "task_acks_late": True,
         "task_reject_on_worker_lost": True,
         "task_track_started": True,

@@ -71,6 +71,10 @@ def _start_heartbeat(sender=None, **_):
 
     queues = [q.name for q in sender.task_consumer.queues]
     _heartbeat.append(Heartbeat(app.conf.broker_url, sender.hostname, queues).start())
+    if "render" in queues:  # pyrender's import (~2 s) is paid now, not by the first preview (the pool forks after)
+        import threading
+
+        threading.Thread(target=lambda: __import__("worker.render.preview"), daemon=True).start()
 
 
 @signals.worker_shutdown.connect

@@ -6,7 +6,8 @@ import time
 from django.db import connection
 from django.shortcuts import render
 
-from backend import celery_settings, workers
+from backend import workers
+from worker import celery_config as celery_settings
 
 
 def _timed(fn):

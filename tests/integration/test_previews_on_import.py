@@ -10,7 +10,7 @@ from celery.result import AsyncResult
 from django.core.management import call_command
 
 from backend.celery import app as backend_app
-from backend.celery_settings import INSTALLATION
+from worker.celery_config import INSTALLATION
 from backend.studies import player_markup, previews
 from backend.studies.models import MotionClip, Study
 from tests.services import point_app_at

@@ -20,8 +20,8 @@ def test_json_only_late_acks_limits_and_prefetch(monkeypatch):
     assert cfg["task_soft_time_limit"] < cfg["task_time_limit"] < cfg["broker_transport_options"]["visibility_timeout"]
     assert cfg["worker_prefetch_multiplier"] == 1
     routes = cfg["task_routes"]
-    assert routes["worker.*"] == {"queue": "batch"} and routes["generation.*"] == {"queue": "web"}
-    assert routes["demo.*"] == {"queue": "interactive"} and routes["worker.render_preview"] == {"queue": "render"}
+    assert routes["worker.generate"] == {"queue": "batch"} and routes["generation.store_batch"] == {"queue": "web"}
+    assert routes["demo.generate"] == {"queue": "interactive"} and routes["worker.render_preview"] == {"queue": "render"}
 
 
 def test_two_installations_on_one_redis_do_not_share_keys_or_exchanges(monkeypatch):
@@ -43,16 +43,17 @@ def test_inconsistent_limits_are_refused_with_the_variables(monkeypatch):
         mod.settings("batch")
 
 
-@pytest.mark.parametrize("env", [{}, {"MOTIONEVAL_INSTALLATION": "lab-b", "MOTIONEVAL_TASK_SOFT_LIMIT": "30",
-                                      "REDIS_URL": "redis://h:1/3", "MOTIONEVAL_VISIBILITY_TIMEOUT": "500"}])
-def test_the_backend_and_the_workers_use_the_same_settings(monkeypatch, env):
-    from backend import celery_settings
+def test_every_registered_task_has_a_route_to_its_work_class():
+    """Both apps' tasks (the worker's and the backend's) are routed by their real names."""
+    from backend.celery import app as web_app
+    from worker import celery_config
+    from worker.celery_app import app as model_app
 
-    worker_side = load(monkeypatch, **env)
-    backend_side = importlib.reload(celery_settings)
-    for queue in ("interactive", "batch", "render", "web"):
-        assert backend_side.settings(queue) == worker_side.settings(queue)
-    for k in env:
-        monkeypatch.delenv(k)
-    importlib.reload(celery_settings)
-    load(monkeypatch)
+    model_app.loader.import_default_modules()
+    web_app.loader.import_default_modules()
+    tasks = {n: t for a in (model_app, web_app) for n, t in a.tasks.items() if not n.startswith("celery.")}
+    names = set(tasks)
+    assert names == set(celery_config.ROUTES), names ^ set(celery_config.ROUTES)
+    web = {n for n, t in tasks.items() if t.__module__.startswith("backend.")}  # Django-side tasks
+    assert all(celery_config.ROUTES[n]["queue"] == "web" for n in web)
+    assert all(celery_config.ROUTES[n]["queue"] in celery_config.MODEL_QUEUES for n in names - web)
