@@ -73,16 +73,20 @@ def _strip_index(message: str) -> str:
     return rest if sep and head.split(" ")[0] in ("text", "clip") and head.split(" ")[-1].isdigit() else message
 
 
-def generate(*, checkpoint: str, texts, request_ids=None, n_samples: int = 1, top_k: int = 100,
-             temperature: float = 1.0, seed: int | None = None, max_tokens: int = 49,
+def generate(*, checkpoint: str, texts, request_ids=None, n_samples: int = 1, top_k: int | None = 100,
+             temperature: float = 1.0, seed: int | None = None, max_tokens: int | None = 49,
              progress: Progress | None = None, worker: str = "") -> dict:
+    """Every family's text→motion (TM2T and T2M-GPT checkpoints alike; ``worker.tm2t.api.generate`` routes).
+    ``top_k`` None draws from the whole distribution (T2M-GPT's release); ``max_tokens`` None is the
+    family's own limit (TM2T 49, T2M-GPT 50)."""
     from worker.tm2t import api
 
     if not isinstance(texts, list) or len(texts) > MAX_BATCH:
         raise RequestError(f"texts must be a list of at most {MAX_BATCH} strings")
     ids = _request_ids(request_ids, len(texts))
     _int("n_samples", n_samples, 1, MAX_SAMPLES)
-    _int("top_k", top_k, 1)
+    if top_k is not None:
+        _int("top_k", top_k, 1)
     temperature = _number("temperature", temperature, 0)
     if seed is not None:
         _int("seed", seed, 0)
@@ -194,7 +198,7 @@ def inventory(worker: str = "") -> dict:
     defaults = {registry.default_name("motion2text"), registry.default_name("text2motion")}
     listed = []
     for e in registry.discover().values():
-        if e.kind in ("motion2text", "text2motion", "text2motion_transformer", "retrieval"):
-            listed.append({"name": e.name, "kind": e.kind, "dataset": e.dataset, "official": e.official,
-                           "default": e.name in defaults, "loaded": e.name in _used})
+        if e.kind in registry.generator_kinds():  # every family's generators (TM2T, T2M-GPT)
+            listed.append({"name": e.name, "kind": e.kind, "family": e.family, "dataset": e.dataset,
+                           "official": e.official, "default": e.name in defaults, "loaded": e.name in _used})
     return {"worker": worker, "root": str(registry.checkpoints_root()), "checkpoints": listed}

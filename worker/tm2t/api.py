@@ -47,7 +47,7 @@ class GenerationError(RuntimeError):
 
 
 TASK_KINDS = {"motion2text": ("motion2text", "retrieval"),
-              "text2motion": ("text2motion", "text2motion_transformer", "retrieval")}
+              "text2motion": ("text2motion", "text2motion_transformer", "retrieval", "t2mgpt")}
 
 
 @dataclass
@@ -65,7 +65,11 @@ def pipeline(name: str, task: str, device=None) -> Pipeline:
     """The models behind checkpoint ``name`` for ``task`` (motion2text or text2motion), loaded once per process
     and device (reloaded when the checkpoint file changes)."""
     entry = registry.find(name, kind=TASK_KINDS[task])
-    stamp = (entry.path / "model" / "finest.tar").stat().st_mtime_ns
+    stamp = entry.weights.stat().st_mtime_ns
+    if entry.family == "t2mgpt":  # another family: its own pipeline (worker.t2mgpt.pipeline)
+        if task != "text2motion":
+            raise checkpoints.CheckpointError(f"{entry.name}: is a T2M-GPT text→motion model; it does not describe")
+        return _load_t2mgpt(entry, str(device or decoding.default_device()), stamp)
     if entry.kind == retrieval.KIND:
         return _load_retrieval(entry.path, str(device or decoding.default_device()), stamp)
     return _load_pipeline(entry, task, str(device or decoding.default_device()), stamp)
@@ -88,6 +92,13 @@ def _load_retrieval(path, device: str, _stamp: int) -> RetrievalPipeline:
     ret = retrieval.load(path, device=device)
     tok = checkpoints.load(retrieval.tokenizer_path(ret), kind="tokenizer", device=device)
     return RetrievalPipeline(ret, tok, WordVectorizer(retrieval.glove_dir(ret)))
+
+
+@functools.lru_cache(maxsize=2)
+def _load_t2mgpt(entry: registry.Entry, device: str, _stamp: int):
+    from worker.t2mgpt import pipeline as t2mgpt_pipeline
+
+    return t2mgpt_pipeline.load(entry, device=device)
 
 
 @functools.lru_cache(maxsize=4)
@@ -200,21 +211,29 @@ def text_inputs(texts: list[str], vectorizer: WordVectorizer) -> tuple[torch.Ten
     return torch.from_numpy(np.stack(embs)), torch.tensor(lens)
 
 
-def generate(texts, n_samples: int = 1, *, checkpoint: str | None = None, top_k: int = 100,
-             temperature: float = 1.0, seed: int | None = None, max_tokens: int = 49, device=None
+def generate(texts, n_samples: int = 1, *, checkpoint: str | None = None, top_k: int | None = 100,
+             temperature: float = 1.0, seed: int | None = None, max_tokens: int | None = None, device=None
              ) -> list[list[np.ndarray]]:
     """``n_samples`` motions per text, as joints (4·n_tokens, J, 3) float32 in metres (HumanML3D 20 fps,
     KIT-ML 12.5 fps).
 
-    Official sampling: top-k 100, at most 49 tokens (196 frames), a motion ends at the first step whose most
-    likely token is eos. ``temperature`` divides the logits (1 = official); ``seed`` makes the result
-    reproducible."""
+    Official TM2T sampling: top-k 100, at most 49 tokens (196 frames; ``max_tokens=None``), a motion ends at
+    the first step whose most likely token is eos. ``temperature`` divides the logits (1 = official); ``seed``
+    makes the result reproducible; ``top_k=None`` draws from the whole distribution. A T2M-GPT checkpoint
+    goes to its own pipeline (``worker.t2mgpt.pipeline``: a motion ends when the end token is drawn; at most
+    50 codes with ``max_tokens=None``; its release samples with ``top_k=None``)."""
     texts = [texts] if isinstance(texts, str) else list(texts)
     if not isinstance(n_samples, int) or n_samples < 1:
         raise InputError(f"n_samples must be a positive integer; got {n_samples!r}")
     if not texts:
         return []
     pipe = pipeline(checkpoint or registry.default_name("text2motion"), "text2motion", device)
+    if not isinstance(pipe, (Pipeline, RetrievalPipeline)):  # T2M-GPT
+        from worker.t2mgpt import pipeline as t2mgpt_pipeline
+
+        return t2mgpt_pipeline.generate(pipe, texts, n_samples, top_k=top_k, temperature=temperature, seed=seed,
+                                        max_tokens=max_tokens)
+    max_tokens = 49 if max_tokens is None else max_tokens
     if isinstance(pipe, RetrievalPipeline):
         text_inputs(texts, pipe.vectorizer)  # the same validation as for the models
         tokens = tokenize_batch([" ".join(t.split()[:MAX_WORDS]) for t in texts], lowercase=True)

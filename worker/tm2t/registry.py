@@ -17,14 +17,26 @@ A motion2text or text2motion folder needs a tokenizer: opt.txt's ``tokenizer_nam
 or a registry name), else the only tokenizer beside it. Word vectors (the official ``glove/`` folder,
 ``our_vab_*``) are looked for in ``<folder>/glove``, ``$MOTIONEVAL_GLOVE``, ``<root>/glove`` and
 ``<root>/../glove`` (the official layout keeps ``glove/`` next to ``checkpoints/``), in that order.
+
+Model families. The registry knows several families of models (``FAMILIES``): TM2T (this package) and
+T2M-GPT (``worker.t2mgpt``). Each says which kinds its checkpoints hold, how it recognises one of our
+folders (opt.txt's ``model_kind``) and its release's own layout (e.g. T2M-GPT's ``VQVAE/net_last.pth``, with
+no opt.txt), and which kind its generators decode with. Every entry carries its ``family``; the callers
+(``worker.tm2t.api``, ``worker.model_batches``, ``worker.train.systems``) route by it. A new family (say
+MoMask's residual VQ) is a new ``Family`` here and a module of its own, not a new path through the code.
+The shipped demo models of every family are offered under ``demo/`` (``DEMO_ROOTS``).
 """
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .checkpoints import CheckpointError, dataset_of, detect_kind, read_opt
+from worker.t2mgpt import family as t2mgpt_family
+
+from .checkpoints import KINDS as TM2T_KINDS
+from .checkpoints import RETRIEVAL, CheckpointError, dataset_of, detect_kind, read_opt
 
 ROOT_ENV = "MOTIONEVAL_CHECKPOINTS"
 GLOVE_ENV = "MOTIONEVAL_GLOVE"
@@ -37,20 +49,63 @@ DEMO_TOKENIZER = "demo/tokenizer"
 DEMO_MOTION2TEXT = "demo/m2t"
 DEMO_TEXT2MOTION = "demo/t2m"
 DEMO_EVALUATOR = "demo/evaluator"
+DEMO_T2MGPT = "demo/t2mgpt"
+DEMO_ROOTS = (DEMO_ROOT, Path(__file__).resolve().parents[1] / "t2mgpt" / "demo_checkpoints")
 _DEFAULTS = {"motion2text": (OFFICIAL_MOTION2TEXT, DEMO_MOTION2TEXT),
              "text2motion": (OFFICIAL_TEXT2MOTION, DEMO_TEXT2MOTION)}
 _MAX_DEPTH = 3
 
 
 @dataclass(frozen=True)
+class Family:
+    """A model family: the kinds its checkpoints hold and how its folders are recognised."""
+    name: str
+    kinds: tuple[str, ...]
+    generators: tuple[str, ...]  # kinds that generate or describe (listed in the worker inventory)
+    tokenizer_kind: str  # the kind its generators decode motion tokens with
+    detect: Callable[[Path, dict], str | None]  # kind of one of our folders (opt.txt + model/finest.tar)
+    official: Callable[[Path], tuple[str, Path] | None] | None = None  # a release folder without opt.txt
+
+
+def _tm2t_detect(folder: Path, opt: dict) -> str | None:
+    kind = detect_kind(folder, opt)
+    return None if kind is None and opt.get("model_kind") else kind  # another family's model_kind
+
+
+FAMILIES = {f.name: f for f in (
+    Family("tm2t", (*TM2T_KINDS, RETRIEVAL), ("motion2text", "text2motion", "text2motion_transformer", RETRIEVAL),
+           "tokenizer", _tm2t_detect),
+    Family(t2mgpt_family.FAMILY, t2mgpt_family.KINDS, t2mgpt_family.GENERATORS, t2mgpt_family.VQVAE,
+           t2mgpt_family.detect, t2mgpt_family.official),
+)}
+
+
+def family_of(kind: str | None) -> str:
+    """The family a kind belongs to ('tm2t' for an unknown kind)."""
+    return next((f.name for f in FAMILIES.values() if kind in f.kinds), "tm2t")
+
+
+def generator_kinds() -> tuple[str, ...]:
+    """Every kind that generates or describes, all families."""
+    return tuple(k for f in FAMILIES.values() for k in f.generators)
+
+
+@dataclass(frozen=True)
 class Entry:
     name: str  # path relative to the root, '/'-separated
     path: Path
-    kind: str | None  # tokenizer, motion2text, text2motion, text2motion_transformer; None if unknown
+    kind: str | None  # tokenizer, motion2text, text2motion, …, t2mgpt, t2mgpt_vqvae; None if unknown
     official: bool
     dataset: str
     opt: dict = field(compare=False, hash=False, repr=False)
     root: Path | None = field(default=None, compare=False, hash=False, repr=False)  # the tree it was found in
+    family: str = "tm2t"
+    weights_file: Path | None = field(default=None, compare=False, hash=False, repr=False)  # release layouts
+
+    @property
+    def weights(self) -> Path:
+        """The file that holds the weights (its modification time tells a changed checkpoint)."""
+        return self.weights_file or self.path / "model" / "finest.tar"
 
     def describe(self) -> str:
         return f"{self.name} ({self.kind or 'unknown kind'}{', official' if self.official else ''})"
@@ -66,8 +121,9 @@ def discover(root=None) -> dict[str, Entry]:
     if root is not None:
         return _discover_tree(Path(root))
     found = _discover_tree(checkpoints_root())
-    for name, entry in _discover_tree(DEMO_ROOT, DEMO_PREFIX).items():
-        found.setdefault(name, entry)
+    for demo_root in DEMO_ROOTS:
+        for name, entry in _discover_tree(demo_root, DEMO_PREFIX).items():
+            found.setdefault(name, entry)
     return found
 
 
@@ -96,14 +152,21 @@ def _discover_tree(root: Path, prefix: str = "") -> dict[str, Entry]:
         nxt = []
         for d in level:
             for sub in sorted(p for p in d.iterdir() if p.is_dir() and not p.name.startswith(".")):
+                name = "/".join(p for p in (prefix, sub.relative_to(root).as_posix()) if p)
                 if (sub / "opt.txt").is_file() and (sub / "model" / "finest.tar").is_file():
                     try:
                         opt = read_opt(sub / "opt.txt")
                     except CheckpointError:
                         opt = {}
-                    name = "/".join(p for p in (prefix, sub.relative_to(root).as_posix()) if p)
-                    found[name] = Entry(name, sub, detect_kind(sub, opt), "model_kind" not in opt,
-                                        dataset_of(sub, opt), opt, root)
+                    kind = next((k for f in FAMILIES.values() if (k := f.detect(sub, opt)) is not None), None)
+                    found[name] = Entry(name, sub, kind, "model_kind" not in opt, dataset_of(sub, opt), opt, root,
+                                        family_of(kind))
+                    continue
+                release = next((r for f in FAMILIES.values() if f.official and (r := f.official(sub))), None)
+                if release is not None:  # a release layout of its own (no opt.txt): built from the paper preset
+                    kind, weights = release
+                    found[name] = Entry(name, sub, kind, True, dataset_of(sub, {}), {}, root, family_of(kind),
+                                        weights)
                 else:
                     nxt.append(sub)
         level = nxt
@@ -138,9 +201,12 @@ def find(name: str, *, kind: str | tuple[str, ...] | None = None, root=None) -> 
 
 
 def tokenizer_for(entry: Entry, root=None) -> Entry:
+    """The tokenizer a generator decodes with, of its own family (TM2T: ``tokenizer``; T2M-GPT:
+    ``t2mgpt_vqvae``): opt.txt's ``tokenizer_name``, else the only one beside it."""
     entries = discover(root)
     root = Path(root) if root is not None else checkpoints_root()
-    tokenizers = [e for e in entries.values() if e.kind == "tokenizer"]
+    want_kind = FAMILIES[entry.family].tokenizer_kind if entry.family in FAMILIES else "tokenizer"
+    tokenizers = [e for e in entries.values() if e.kind == want_kind]
     wanted = entry.opt.get("tokenizer_name")
     if wanted:
         for e in tokenizers:

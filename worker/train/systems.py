@@ -23,12 +23,13 @@ from worker.tm2t import checkpoints, decoding, registry, retrieval
 def entry_for(name: str) -> tuple[registry.Entry, Path]:
     """(registry entry, root it was found under): a folder path is looked up among its siblings."""
     path = Path(name)
-    if (path / "opt.txt").is_file():
+    if (path / "opt.txt").is_file() or path.is_dir():
         root = path.resolve().parent
         entries = registry.discover(root)
         if path.name in entries:
             return entries[path.name], root
-        raise checkpoints.CheckpointError(f"{path}: has opt.txt but no model/finest.tar")
+        if (path / "opt.txt").is_file():
+            raise checkpoints.CheckpointError(f"{path}: has opt.txt but no model/finest.tar")
     entry = registry.find(name)
     return entry, getattr(entry, "root", None) or registry.checkpoints_root()
 
@@ -64,6 +65,35 @@ class RetrievalTextToMotion:
 
     def motions(self, token_lists, n_samples: int = 1, seed: int | None = None, top_k: int = 100):
         return _decode(self.tok, self.ret.motion_tokens(token_lists, self.vec, n_samples))
+
+
+class T2MGPTTextToMotion:
+    """A T2M-GPT transformer (worker.t2mgpt). The corpus text encoder of the demo models reads the data set's
+    word vectors as TM2T's models do; a CLIP-conditioned one reads the caption's words joined by spaces (the
+    release's evaluation gives CLIP the raw caption, which the evaluation items do not carry)."""
+
+    def __init__(self, entry: registry.Entry, root: Path, device):
+        from worker.t2mgpt import pipeline
+
+        self.name = entry.name
+        self.pipe = pipeline.load(entry, device=device or "cpu", root=root)
+
+    def motions(self, token_lists: list[list[str]], n_samples: int = 1, seed: int | None = None,
+                top_k: int | None = None) -> list[np.ndarray | None]:
+        from worker.t2mgpt import pipeline, text
+
+        if self.pipe.clip is not None:
+            feats = self.pipe.clip([" ".join(w.rsplit("/", 1)[0] for w in t) for t in token_lists])
+        else:
+            embs, lens = text.token_list_inputs(token_lists, self.pipe.vectorizer)
+            feats = pipeline.encode_word_inputs(self.pipe, embs, lens)
+        ids = pipeline.motion_tokens(self.pipe, feats, n_samples, top_k=top_k, seed=seed)
+        keep = [i for i, t in enumerate(ids) if t]
+        decoded = pipeline.decode(self.pipe.vq, [ids[i] for i in keep])
+        out: list[np.ndarray | None] = [None] * len(ids)
+        for i, f in zip(keep, decoded):
+            out[i] = f
+        return out
 
 
 def _decode(tok: checkpoints.Checkpoint, ids: list[list[int]]) -> list[np.ndarray | None]:
@@ -123,6 +153,8 @@ class RandomTokens:
 
 def text_to_motion(name: str, device=None):
     entry, root = entry_for(name)
+    if entry.family == "t2mgpt":
+        return T2MGPTTextToMotion(entry, root, device)
     if entry.kind == retrieval.KIND:
         return RetrievalTextToMotion(entry, device)
     return TM2TTextToMotion(entry, root, device)
