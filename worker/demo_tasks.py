@@ -21,6 +21,9 @@ import numpy as np
 
 from worker.celery_app import app
 
+# The visitor demo's cap on motions per prompt, below the service's own (model_batches.MAX_SAMPLES, 10): the demo
+# is for one visitor at a time. backend/demo/api_views.py refuses more before sending; it may not import this
+# module, so tests/unit/test_shared_limits.py keeps the two equal.
 MAX_SAMPLES = 3
 
 
@@ -34,7 +37,7 @@ def word_report(text: str, vectorizer) -> dict:
     words = text.split()
     tokens = tokenize_batch([" ".join(words[:MAX_WORDS])], lowercase=True)[0]
     used = [t.rsplit("/", 1)[0] for t in tokens[:MAX_TEXT_LEN]]
-    unknown = list(dict.fromkeys(w for w in used if w not in vectorizer))
+    unknown = [] if vectorizer is None else list(dict.fromkeys(w for w in used if w not in vectorizer))  # CLIP reads any word
     dropped = max(0, len(tokens) - MAX_TEXT_LEN) + max(0, len(words) - MAX_WORDS)
     return {"text": text, "words": used, "unknown": unknown, "dropped": dropped, "error": "", "motions": []}
 

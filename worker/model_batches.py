@@ -15,8 +15,7 @@ from worker.motion.wire import WireError, decode_joints, encode_joints
 
 CHUNK = int(os.environ.get("MOTIONEVAL_GENERATION_CHUNK", "32"))
 MAX_BATCH = 1024
-MAX_SAMPLES = 10
-METHODS = ("beam", "greedy", "sample")
+MAX_SAMPLES = 10  # samples per text or clip in one request (the visitor demo allows fewer: demo_tasks.MAX_SAMPLES)
 _used: set[str] = set()  # checkpoints this process has loaded (they stay warm in tm2t.api's cache)
 
 Progress = Callable[[int, int], None]
@@ -133,8 +132,8 @@ def describe(*, checkpoint: str, clips, method: str = "beam", beam_size: int = 2
 
     if not isinstance(clips, list) or len(clips) > MAX_BATCH:
         raise RequestError(f"clips must be a list of at most {MAX_BATCH} objects")
-    if method not in METHODS:
-        raise RequestError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if method not in api.METHODS:  # the decoding methods are tm2t.api's
+        raise RequestError(f"method must be one of {', '.join(api.METHODS)}; got {method!r}")
     _int("beam_size", beam_size, 1, 16)
     _int("top_k", top_k, 1)
     _int("max_len", max_len, 3, 200)

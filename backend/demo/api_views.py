@@ -20,7 +20,7 @@ from backend.demo.uploads import UploadError, motion_from_upload
 from backend.studies.models import MotionClip
 from backend.workers import QueueUnavailable
 
-MAX_SAMPLES = 3
+MAX_SAMPLES = 3  # worker/demo_tasks.py's cap, which the backend may not import (tests/unit/test_shared_limits.py)
 MAX_TEXTS = 5  # prompt variants: a prompt and up to four edits
 
 
@@ -60,7 +60,7 @@ def checkpoint_choices(kind: str) -> list[str]:
         inv = workers.inventory()
     except Exception:  # noqa: BLE001 - no broker: offer the default only
         inv = {}
-    kinds = ("text2motion", "text2motion_transformer") if kind == "text2motion" else ("motion2text",)
+    kinds = ("text2motion", "text2motion_transformer", "t2mgpt") if kind == "text2motion" else ("motion2text",)
     names = sorted({c["name"] for e in inv.values() if workers.INTERACTIVE in e.get("queues", ())
                     for c in e.get("checkpoints") or [] if c.get("kind") in kinds})
     return [default] + [n for n in names if n != default]

@@ -10,8 +10,7 @@ CORPUS_SEED = 0
 
 
 def gallery(n: int | None = None) -> list[GalleryClip]:
-    from worker.motion.synth.clip import make_clip
-    from worker.motion.synth.corpus import clip_name, clip_seed
+    from worker.motion.synth.clip import clip_name, clip_seed, make_clip  # not .corpus: it writes texts (spaCy)
 
     n = settings.DEMO_GALLERY_CLIPS if n is None else n
     have = {g.index: g for g in GalleryClip.objects.select_related("clip").filter(index__lt=n)}

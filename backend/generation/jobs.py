@@ -20,6 +20,7 @@ from backend import workers
 from backend.celery import app
 from backend.generation.models import GenerationBatch, GenerationJob
 from backend.generation.systems import TASK_FOR
+from backend.studies import status as study_status
 from backend.studies.models import Candidate, Item, Study, System
 
 BATCH_SIZE = int(os.environ.get("MOTIONEVAL_GENERATION_BATCH", "32"))
@@ -55,7 +56,7 @@ def check_service():
 
 def eligible_items(study: Study):
     """Regular items a model can fill: with a motion (caption ranking) or a description (motion ranking)."""
-    items = Item.objects.filter(study=study, check_kind="").select_related("motion").order_by("id")
+    items = Item.objects.filter(study=study).regular().select_related("motion").order_by("id")
     return items.exclude(motion=None) if study.kind == Study.Kind.CAPTION_RANKING else items.exclude(text="")
 
 
@@ -81,7 +82,7 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
     if system.generator != want:
         raise GenerationRefused(f"{system} generates {system.get_generator_display()}; this study needs "
                                 f"{System.Generator(want).label}")
-    if study.status not in (Study.Status.DRAFT, Study.Status.READY, Study.Status.GENERATING):
+    if study.status not in study_status.GENERATION_OPEN:
         raise GenerationRefused(f"the study is {study.get_status_display().lower()}: candidates can only be "
                                 f"generated before it goes live")
     check_service()
@@ -98,8 +99,7 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
         for k in range(0, len(items), BATCH_SIZE):
             GenerationBatch.objects.create(job=job, index=k // BATCH_SIZE,
                                            request_ids=[str(i.pk) for i in items[k:k + BATCH_SIZE]])
-        Study.objects.filter(pk=study.pk, status__in=[Study.Status.DRAFT, Study.Status.READY]).update(
-            status=Study.Status.GENERATING)
+        study_status.start_generating(study.pk)
     send_batches(job, job.batches.all())
     return job
 
@@ -164,8 +164,7 @@ def retry(job: GenerationJob) -> int:
     with transaction.atomic():
         GenerationJob.objects.filter(pk=job.pk).update(state=GenerationJob.State.QUEUED, error="", finished_at=None)
         if job.study_id:
-            Study.objects.filter(pk=job.study_id, status__in=[Study.Status.DRAFT, Study.Status.READY]).update(
-                status=Study.Status.GENERATING)
+            study_status.start_generating(job.study_id)
     send_batches(job, failed)
     return len(failed)
 
@@ -175,8 +174,6 @@ def retry(job: GenerationJob) -> int:
 def finish_if_done(job_id: int):
     """When no batch is queued any more: the job is done (or failed, with the batches' reasons), and its study
     leaves ``generating`` once none of its jobs runs (ready when nothing stops publishing, else draft)."""
-    from backend.studies import publishing
-
     with transaction.atomic():
         job = GenerationJob.objects.select_for_update().get(pk=job_id)
         batches = list(job.batches.all())
@@ -189,11 +186,7 @@ def finish_if_done(job_id: int):
         job.save(update_fields=["state", "error", "finished_at"])
         if job.study_id and not GenerationJob.objects.filter(study_id=job.study_id,
                                                              state__in=GenerationJob.ACTIVE).exists():
-            study = Study.objects.select_for_update().get(pk=job.study_id)
-            if study.status == Study.Status.GENERATING:
-                study.status = Study.Status.READY  # structure_problems checks only draft or ready studies
-                study.status = Study.Status.READY if not publishing.structure_problems(study) else Study.Status.DRAFT
-                study.save(update_fields=["status"])
+            study_status.finish_generating(Study.objects.select_for_update().get(pk=job.study_id))
 
 
 # --- reporting -------------------------------------------------------------------------------------------

@@ -6,12 +6,8 @@ and a batch already stored is left alone, and Candidate(item, system) is unique,
 """
 from __future__ import annotations
 
-import hashlib
-import io
 import logging
 
-import numpy as np
-from django.core.files.base import ContentFile
 from django.db import transaction
 from django.db.models import F
 from django.utils import timezone
@@ -20,26 +16,9 @@ from backend.generation.models import GenerationBatch, GenerationJob
 from backend.studies.duplicates import merge_duplicates
 from backend.studies.models import Candidate, Item, MotionClip
 from worker.motion.io import MotionFormatError, validate_joints
-from worker.motion.skeleton import get_skeleton
 from worker.motion.wire import WireError, decode_joints
 
 log = logging.getLogger(__name__)
-
-
-def _new_clip(joints: np.ndarray, source: str, saved: list) -> MotionClip:
-    """Write validated joints (metres) to media storage as an unsaved clip (the caller bulk-inserts the rows);
-    the file name is the clip's opaque uid."""
-    skeleton = get_skeleton(joints.shape[1])
-    buf = io.BytesIO()
-    np.save(buf, np.ascontiguousarray(joints, dtype=np.float32), allow_pickle=False)
-    data = buf.getvalue()
-    kit = skeleton.name == "kit"
-    clip = MotionClip(skeleton=MotionClip.Skeleton.KIT if kit else MotionClip.Skeleton.HUMANML3D,
-                      fps=float(skeleton.fps), n_frames=int(joints.shape[0]), n_joints=int(joints.shape[1]),
-                      source=source[:300], sha256=hashlib.sha256(data).hexdigest())
-    clip.joints.save(f"{clip.uid.hex}.npy", ContentFile(data), save=False)
-    saved.append(clip.joints)
-    return clip
 
 
 def _label(job: GenerationJob, items: dict, rid: str) -> str:
@@ -61,7 +40,8 @@ def _request_output(job: GenerationJob, result: dict, saved: list, new_clips: li
             except (WireError, MotionFormatError, KeyError, TypeError) as exc:
                 entry["error"] = entry.get("error") or f"the model's motion could not be used: {exc}"
                 continue
-            clip = _new_clip(joints, f"demo ({job.checkpoint}): {str(entry.get('text', ''))[:200]}", saved)
+            clip = MotionClip.from_joints(joints, source=f"demo ({job.checkpoint}): {str(entry.get('text', ''))[:200]}")
+            saved.extend(clip.files())
             new_clips.append(clip)
             kept.append({**{k: v for k, v in m.items() if k != "joints"}, "clip": str(clip.uid)})
         entry["motions"] = kept
@@ -110,7 +90,8 @@ def store(batch_id: int, result: dict) -> dict:
                 if item is None or item.pk in have:
                     continue
                 have.add(item.pk)
-                clip = _new_clip(motions[0], f"{job.system.name}: {item.text[:200]}", saved)
+                clip = MotionClip.from_joints(motions[0], source=f"{job.system.name}: {item.text[:200]}")
+                saved.extend(clip.files())
                 new.append(Candidate(item=item, system=job.system, motion=clip))
                 new_clips.append(clip)
             # One INSERT per table: a row at a time was most of the storing time of a 32-motion batch on SQLite.

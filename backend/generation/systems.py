@@ -82,7 +82,7 @@ def study_generator(study: Study) -> str:
 def offers_for(study: Study, inventories: dict[str, dict]) -> list[Offer]:
     """The offers that fit the study: its direction, and for caption ranking its clips' data set."""
     gen = study_generator(study)
-    skeletons = set(study.items.filter(check_kind="").exclude(motion=None).values_list("motion__skeleton", flat=True))
+    skeletons = set(study.items.regular().exclude(motion=None).values_list("motion__skeleton", flat=True))
     datasets = {DATASET_OF_SKELETON.get(s, s) for s in skeletons}
     fitting = [o for o in offers(inventories) if o.generator == gen]
     if gen == System.Generator.MOTION2TEXT and datasets:

@@ -120,7 +120,7 @@ def _kinds(study: Study, gt: Candidate, item: Item) -> list[str]:
 def eligible_sources(study: Study) -> list[tuple[Item, Candidate]]:
     """Regular items with exactly one ground truth, one other candidate at least, and the media a check needs."""
     out = []
-    items = study.items.filter(is_gold=False, check_kind="").prefetch_related("candidates__system", "candidates__motion")
+    items = study.items.regular().filter(is_gold=False).prefetch_related("candidates__system", "candidates__motion")
     for item in items:
         gt = ground_truth(item)
         if gt is None or len(shown_candidates(item)) < 2:

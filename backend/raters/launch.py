@@ -7,11 +7,10 @@ import math
 from dataclasses import asdict, dataclass, field
 
 from django.db import transaction
-from django.utils import timezone
 
 from backend.raters import attention
 from backend.raters.pool import MAX_CHECK_RATE, check_items, gold_items, regular_items
-from backend.studies import duplicates, previews
+from backend.studies import duplicates, previews, status
 from backend.studies.models import Candidate, Study
 from backend.studies.publishing import structure_problems
 
@@ -87,9 +86,7 @@ def publish(study: Study) -> list[str]:
             problems = structure_problems(study) or prepare_launch(study)
             if problems:
                 raise _Refused(problems)  # rolls back whatever prepare_launch built
-            study.status = Study.Status.LIVE
-            study.published_at = timezone.now()
-            study.save(update_fields=["status", "published_at"])
+            status.go_live(study)
     except _Refused as refused:
         return refused.problems
     previews.queue_study_previews(study)  # the launch may have added attention-check clips

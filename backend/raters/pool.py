@@ -42,15 +42,15 @@ def seeded_hash(*parts) -> int:
 
 def regular_items(study: Study):
     """The items raters rate for the results (not gold quiz items, not attention checks)."""
-    return study.items.filter(is_gold=False, check_kind="")
+    return study.items.regular().filter(is_gold=False)
 
 
 def gold_items(study: Study):
-    return study.items.filter(is_gold=True, check_kind="")
+    return study.items.regular().filter(is_gold=True)
 
 
 def check_items(study: Study):
-    return study.items.exclude(check_kind="")
+    return study.items.checks()
 
 
 def accepted_tasks(study: Study):

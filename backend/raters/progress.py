@@ -19,7 +19,7 @@ def study_progress(study: Study) -> dict:
     by_purpose = {(p, st): n for p, st, n in tasks.values_list("purpose", "status").annotate(n=Count("id"))}
     rating = Q(tasks__purpose=Task.Purpose.RATING)
     # Coverage is about the items rated for the results: gold (quiz) items and attention checks are not.
-    items = Item.objects.filter(study=study, check_kind="", is_gold=False).annotate(
+    items = Item.objects.regular().filter(study=study, is_gold=False).annotate(
         accepted=Count("tasks", filter=rating & Q(tasks__status=T.ACCEPTED)),
         too_fast=Count("tasks", filter=rating & Q(tasks__status=T.REJECTED_TOO_FAST)),
         pending=Count("tasks", filter=rating & Q(tasks__status=T.PENDING)),

@@ -8,8 +8,6 @@ from django.urls import reverse
 from backend.raters.launch import launch_summary, publish
 from backend.raters.progress import study_progress
 from backend.studies.access import EDIT, VIEW, study_view
-from backend.studies.models import Study
-from backend.studies.views import status_change
 
 
 @study_view(EDIT)
@@ -22,13 +20,17 @@ def study_publish(request, study):
             messages.error(request, "The study changed since that summary, so it was not published. Check the "
                                     "summary below and confirm again.")
             return redirect("rating:publish", slug=study.slug)
-        return status_change(request, study, publish, "Not published", "The study is live: raters can start now.")
+        problems = publish(study)
+        if problems:
+            messages.error(request, "Not published: " + "; ".join(problems) + ".")
+        else:
+            messages.success(request, "The study is live: raters can start now.")
+        return redirect("studies:detail", slug=study.slug)
     if request.method == "POST":
         return redirect("rating:publish", slug=study.slug)
     summary = launch_summary(study)
     return render(request, "raters/publish.html", {"study": study, "summary": summary,
-                                                   "can_publish": study.status in (Study.Status.DRAFT,
-                                                                                   Study.Status.READY)})
+                                                   "can_publish": study.is_editable})
 
 
 @study_view(VIEW)

@@ -71,7 +71,7 @@ def _seconds(a, b):
 
 def load_study(study: Study, params: dict | None = None) -> StudyData:
     params = dict(params or {})
-    items = list(Item.objects.filter(study=study, check_kind="").order_by("id"))
+    items = list(Item.objects.filter(study=study).regular().order_by("id"))
     item_index = {it.id: k for k, it in enumerate(items)}
     cand_rows = list(Candidate.objects.filter(item__study=study).values_list("id", "system_id", "item_id",
                                                                              "merged_into_id"))

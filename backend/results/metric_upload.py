@@ -53,7 +53,7 @@ def parse_and_store(study, raw: bytes, direction: str = "auto") -> UploadResult:
         res.errors.append(f"missing column(s): {', '.join(missing)} (expected item, system, metric, value"
                           "[, higher_is_better]; leave item empty for a system-level score)")
         return res
-    items = {it.external_id: it for it in Item.objects.filter(study=study, check_kind="")}
+    items = {it.external_id: it for it in Item.objects.filter(study=study).regular()}
     systems = {c.system.name: c.system for c in Candidate.objects.filter(item__study=study).select_related("system")}
     seen = {}
     rows = []

@@ -1,14 +1,14 @@
 """Django admin for the study domain: what a researcher needs when the pages don't go far enough."""
 from django.contrib import admin, messages
 from django.db import models
-from django.db.models import Count, Q
+from django.db.models import Count
 from django.urls import reverse
 from django.utils.html import format_html
 
-from backend.studies import publishing
+from backend.studies import status as study_status
 from backend.studies.access import OWN, StudyScopedAdmin, can
 from backend.studies.access import VIEW as VIEW_LEVEL
-from backend.studies.models import Candidate, Item, MotionClip, Study, StudyShare, System
+from backend.studies.models import Candidate, Item, MotionClip, Study, StudyShare, System, regular_items_q
 
 
 @admin.register(System)
@@ -166,7 +166,7 @@ class StudyAdmin(StudyScopedAdmin, admin.ModelAdmin):
 
     def get_queryset(self, request):
         return super().get_queryset(request).select_related("owner").annotate(
-            _items=Count("items", filter=Q(items__check_kind="")))
+            _items=Count("items", filter=regular_items_q("items__")))
 
     def get_changeform_initial_data(self, request):
         return {"owner": request.user.pk}
@@ -183,7 +183,7 @@ class StudyAdmin(StudyScopedAdmin, admin.ModelAdmin):
 
     @admin.display(description="items", ordering="_items")
     def n_items(self, obj):
-        return obj._items if hasattr(obj, "_items") else obj.items.filter(check_kind="").count()
+        return obj._items if hasattr(obj, "_items") else obj.items.regular().count()
 
     @admin.display(description="gold items")
     def n_gold(self, obj):
@@ -191,7 +191,7 @@ class StudyAdmin(StudyScopedAdmin, admin.ModelAdmin):
 
     @admin.display(description="attention checks built")
     def n_checks(self, obj):
-        return obj.items.exclude(check_kind="").count()
+        return obj.items.checks().count()
 
     @admin.display(description="researcher page")
     def page(self, obj):
@@ -210,4 +210,4 @@ class StudyAdmin(StudyScopedAdmin, admin.ModelAdmin):
 
     @admin.action(description="Close (no new tasks)")
     def close_studies(self, request, queryset):
-        self._change_status(request, queryset, publishing.close, "not closed", "closed")
+        self._change_status(request, queryset, study_status.close, "not closed", "closed")

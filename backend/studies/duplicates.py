@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from django.db import transaction
 from django.db.models import QuerySet
 
-from backend.studies.models import Candidate, Item, Study, System
+from backend.studies.models import Candidate, Item, Study, System, regular_items_q
 from backend.studies.ordering import natural_key
 
 FROZEN = (Study.Status.LIVE, Study.Status.CLOSED)
@@ -81,7 +81,7 @@ def groups_of(entries: Iterable[Entry]) -> list[list[Entry]]:
 
 def _entries(study: Study, item_ids=None) -> dict[int, list[Entry]]:
     """The stored candidates of the study's regular items (or of `item_ids`), as entries per item id."""
-    qs = Candidate.objects.filter(item__study=study, item__check_kind="")
+    qs = Candidate.objects.filter(regular_items_q("item__"), item__study=study)
     if item_ids is not None:
         qs = qs.filter(item_id__in=list(item_ids))
     rows = qs.order_by("id").values_list("id", "item_id", "system__name", "system__kind", "text", "motion__sha256",
@@ -118,7 +118,7 @@ def merge_duplicates(items) -> int:
         return 0
     merged = 0
     with transaction.atomic():
-        locked = list(Item.objects.select_for_update(of=("self",)).filter(pk__in=ids, check_kind="")
+        locked = list(Item.objects.select_for_update(of=("self",)).filter(pk__in=ids).regular()
                       .select_related("study").order_by("pk"))
         by_study = defaultdict(list)
         for item in locked:
@@ -143,7 +143,7 @@ def apply_setting(study: Study) -> int:
     merge every item's identical candidates, or show them all. Returns the candidates changed."""
     if study.status in FROZEN:
         return 0
-    items = Item.objects.filter(study=study, check_kind="")
+    items = Item.objects.filter(study=study).regular()
     if study.keep_duplicate_candidates:
         return unmerge(items)
     return merge_duplicates(items)
@@ -191,7 +191,7 @@ def report(study: Study) -> dict:
     """{"merged": [...], "shown_twice": [...]} for the study's regular items, in natural item order.
     merged: items whose identical candidates are shown once (every system credited); shown_twice: items that
     would show identical candidates side by side (merging is off for the study, or has not run on them yet)."""
-    ext = dict(Item.objects.filter(study=study, check_kind="").values_list("pk", "external_id"))
+    ext = dict(Item.objects.filter(study=study).regular().values_list("pk", "external_id"))
     merged, twice = [], []
     for item_id, cands in _entries(study).items():
         by_pk = {e.pk: e for e in cands}
@@ -216,7 +216,7 @@ def planned_groups(study: Study, planned: dict[str, list[Entry]]) -> list[ItemDu
     the import adds; they are compared with each other and with what the item holds already."""
     if not planned:
         return []
-    items = dict(Item.objects.filter(study=study, check_kind="", external_id__in=list(planned))
+    items = dict(Item.objects.filter(study=study, external_id__in=list(planned)).regular()
                  .values_list("external_id", "pk"))
     stored = _entries(study, list(items.values())) if items else {}
     out = []

@@ -1,9 +1,22 @@
 """The study domain (docs/design.md, "Domain model"): what is judged and where candidates come from."""
+import hashlib
+import io
 import uuid
 
+import numpy as np
 from django.conf import settings
+from django.core.files.base import ContentFile
 from django.core.validators import MaxValueValidator, MinValueValidator
 from django.db import models
+
+from worker.motion.skeleton import get_skeleton
+
+
+def npy_bytes(array) -> bytes:
+    """A float32 array as the bytes of a C-ordered ``.npy`` (what clips store and their sha256 is taken of)."""
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(array, dtype=np.float32), allow_pickle=False)
+    return buf.getvalue()
 
 
 class System(models.Model):
@@ -74,6 +87,25 @@ class MotionClip(models.Model):
     def duration_s(self) -> float:
         return self.n_frames / self.fps if self.fps else 0.0
 
+    @classmethod
+    def from_joints(cls, joints, *, source: str, features=None, data: bytes | None = None) -> "MotionClip":
+        """An unsaved clip of validated joints (T, 22 or 21, 3) in metres: its ``.npy`` (and the features', if
+        given) written to media storage under the clip's opaque uid, sha256 set. The caller saves it or
+        bulk-creates it, and deletes ``clip.files()`` if its transaction fails. ``data`` is the joints' npy bytes
+        when the caller already has them."""
+        skeleton = get_skeleton(int(joints.shape[1]))
+        data = npy_bytes(joints) if data is None else data
+        clip = cls(skeleton=skeleton.name, fps=float(skeleton.fps), n_frames=int(joints.shape[0]),
+                   n_joints=int(joints.shape[1]), source=source[:300], sha256=hashlib.sha256(data).hexdigest())
+        clip.joints.save(f"{clip.uid.hex}.npy", ContentFile(data), save=False)
+        if features is not None:
+            clip.features.save(f"{clip.uid.hex}.npy", ContentFile(npy_bytes(features)), save=False)
+        return clip
+
+    def files(self) -> list:
+        """The stored files of this clip (joints, and features when kept)."""
+        return [f for f in (self.joints, self.features) if f]
+
 
 class Study(models.Model):
     class Kind(models.TextChoices):
@@ -86,6 +118,9 @@ class Study(models.Model):
         READY = "ready", "Ready"
         LIVE = "live", "Live"
         CLOSED = "closed", "Closed"
+
+    # Items, candidates and settings change only in these (the moves between statuses: backend/studies/status.py).
+    EDITABLE_STATUSES = (Status.DRAFT, Status.READY)
 
     class Provider(models.TextChoices):
         INHOUSE = "inhouse", "In-house invite link"
@@ -144,9 +179,32 @@ class Study(models.Model):
     def __str__(self):
         return self.title
 
+    @property
+    def is_editable(self) -> bool:
+        """Draft or ready: its items, candidates and settings may still change (not yet published)."""
+        return self.status in self.EDITABLE_STATUSES
+
+
+def regular_items_q(via: str = "") -> models.Q:
+    """The regular-item condition through a relation, for filters and annotations on other models
+    (``regular_items_q("item__")`` on candidates); on items themselves use ``Item.objects.regular()``."""
+    return models.Q(**{f"{via}check_kind": ""})
+
+
+class ItemQuerySet(models.QuerySet):
+    def regular(self):
+        """The items raters rate for the results: not the attention checks built from them."""
+        return self.filter(regular_items_q())
+
+    def checks(self):
+        """The attention checks built from regular items."""
+        return self.exclude(check_kind="")
+
 
 class Item(models.Model):
     """What is judged: a motion (caption ranking) or a description (motion ranking)."""
+
+    objects = ItemQuerySet.as_manager()
 
     class Check(models.TextChoices):
         NONE = "", "Regular item"

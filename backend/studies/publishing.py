@@ -1,11 +1,10 @@
-"""Study life cycle: draft → generating → ready → live → closed.
+"""The study's own side of publishing: its structure checks (what stops it from going live).
 
-The study's own side of publishing: its structure checks, and closing. Going live also needs the raters'
-launch checks, so publishing itself lives with them (backend.raters.launch.publish).
+Going live also needs the raters' launch checks, so publishing itself lives with them
+(backend.raters.launch.publish); the status moves (draft ⇄ ready by these checks, live, closed) are
+backend/studies/status.py's.
 """
-from django.db import transaction
 from django.db.models import Count, Q
-from django.utils import timezone
 
 from backend.studies import duplicates
 from backend.studies.models import Item, Study, System
@@ -22,10 +21,15 @@ def _listed(prefix: str, names: list[str]) -> str:
 
 def structure_problems(study: Study) -> list[str]:
     """What stops a study from going live, in words a researcher can act on."""
-    problems = []
-    if study.status not in (Study.Status.DRAFT, Study.Status.READY):
+    if not study.is_editable:
         return [f"the study is {study.get_status_display().lower()}; only draft or ready studies can be published"]
-    items = Item.objects.filter(study=study, check_kind="").annotate(
+    return readiness_problems(study)
+
+
+def readiness_problems(study: Study) -> list[str]:
+    """What its items and settings lack to go live, whatever the status (a study is ready when this is empty)."""
+    problems = []
+    items = Item.objects.filter(study=study).regular().annotate(
         n_cand=Count("candidates"),
         n_text=Count("candidates", filter=~Q(candidates__text="")),
         n_motion=Count("candidates", filter=Q(candidates__motion__isnull=False)),
@@ -93,15 +97,3 @@ def settings_problems(study: Study, items) -> list[str]:
                         f"({study.assignment_timeout_minutes} min), so no task could be submitted in time: lower the "
                         f"minimum or raise the timeout")
     return problems
-
-
-def close(study: Study) -> list[str]:
-    """Stop recruiting: raters get no new tasks. Returns problems (empty: closed)."""
-    with transaction.atomic():
-        study = Study.objects.select_for_update().get(pk=study.pk)
-        if study.status != Study.Status.LIVE:
-            return [f"only a live study can be closed; this one is {study.get_status_display().lower()}"]
-        study.status = Study.Status.CLOSED
-        study.closed_at = timezone.now()
-        study.save(update_fields=["status", "closed_at"])
-    return []

@@ -3,19 +3,20 @@
 from django.conf import settings
 from django.contrib import messages
 from django.core.paginator import Paginator
-from django.db.models import Count, Prefetch, Q
+from django.db.models import Count, Prefetch
 from django.http import HttpResponse
 from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_POST
 
 from backend.studies import access, duplicates, previews, publishing
+from backend.studies import status as study_status
 from backend.studies.access import EDIT, OWN, VIEW, researcher_required, study_view
 from backend.studies.forms import ImportForm, StudyForm
 from backend.studies.imports import applying, problems, staging
 from backend.studies.imports.plan import TABLE_COLUMNS
 from backend.studies.imports.validation import build_plan
-from backend.studies.models import Candidate, Item, Study, StudyShare, System
+from backend.studies.models import Candidate, Item, Study, StudyShare, System, regular_items_q
 from backend.studies.sharing import ShareRefused, share, unshare
 
 ITEMS_PER_PAGE = 50
@@ -25,7 +26,7 @@ PREVIEW_ROWS = 200  # rows of each table in an import preview; the counts cover 
 @researcher_required
 def study_list(request):
     studies = access.studies_for(request.user).select_related("owner").annotate(
-        n_items=Count("items", filter=Q(items__check_kind=""), distinct=True),
+        n_items=Count("items", filter=regular_items_q("items__"), distinct=True),
         n_assignments=Count("assignments", distinct=True),
     )
     return render(request, "studies/list.html", {"studies": studies})
@@ -49,6 +50,7 @@ def study_edit(request, study):
     if request.method == "POST" and form.is_valid():
         study = form.save()
         changed = duplicates.apply_setting(study) if "keep_duplicate_candidates" in form.changed_data else 0
+        study_status.refresh_readiness(study)  # the settings are part of what stops publishing
         messages.success(request, "Saved." + (f" {changed} identical candidate{'s are' if changed != 1 else ' is'} now "
                                                + ("shown separately." if study.keep_duplicate_candidates else
                                                   "merged into one shown candidate.") if changed else ""))
@@ -70,27 +72,21 @@ def rater_links(request, study: Study) -> list[dict]:
     return [{"label": "Invite link (send it to your raters)", "url": url}]
 
 
-def generation_panel(study: Study) -> dict:
-    from backend.generation.views import panel_context  # the generation app builds on this module's views
-
-    return panel_context(study)
-
-
 @study_view(VIEW)
 def study_detail(request, study):
-    items = (Item.objects.filter(study=study, check_kind="").select_related("motion")
+    items = (Item.objects.filter(study=study).regular().select_related("motion")
              .prefetch_related(Prefetch("candidates", Candidate.objects.select_related("system", "motion")))
              .order_by("id"))
     page = Paginator(items, ITEMS_PER_PAGE).get_page(request.GET.get("page"))
-    systems = (System.objects.filter(candidates__item__study=study, candidates__item__check_kind="")
+    systems = (System.objects.filter(regular_items_q("candidates__item__"), candidates__item__study=study)
                .annotate(n=Count("candidates")).order_by("name"))
     counts = {
         "items": items.count(),
         "gold": items.filter(is_gold=True).count(),
-        "checks": Item.objects.filter(study=study).exclude(check_kind="").count(),
+        "checks": Item.objects.filter(study=study).checks().count(),
     }
     can_edit = access.can(request.user, study, EDIT)
-    can_publish = can_edit and study.status in (Study.Status.DRAFT, Study.Status.READY)
+    can_publish = can_edit and study.is_editable
     is_owner = access.can(request.user, study, OWN)
     return render(request, "studies/detail.html", {
         "study": study, "page": page, "systems": systems, "counts": counts,
@@ -109,7 +105,6 @@ def study_detail(request, study):
         "preview_url": f"/r/{study.slug}/?preview=1",
         "review_url": f"/studies/{study.slug}/work/",
         "results_url": f"/results/{study.slug}/",
-        **generation_panel(study),
     })
 
 
@@ -150,7 +145,7 @@ def status_change(request, study, change, refused: str, done: str):
 def study_gold(request, study):
     """Mark the gold items (the qualification quiz) among the items listed on one page of the study page."""
     slug = study.slug
-    if study.status not in (Study.Status.DRAFT, Study.Status.READY):
+    if not study.is_editable:
         messages.error(request, "Gold items can only change before the study is published.")
         return redirect("studies:detail", slug=slug)
     try:
@@ -159,9 +154,10 @@ def study_gold(request, study):
     except ValueError:
         messages.error(request, "That form was not filled in by this page.")
         return redirect("studies:detail", slug=slug)
-    items = Item.objects.filter(study=study, check_kind="", pk__in=listed)
+    items = Item.objects.filter(study=study, pk__in=listed).regular()
     items.filter(pk__in=gold & listed).update(is_gold=True)
     items.exclude(pk__in=gold).update(is_gold=False)
+    study_status.refresh_readiness(study)  # gold items are not rated: the items left to rate may be too few
     n = Item.objects.filter(study=study, is_gold=True).count()
     messages.success(request, f"Saved: {n} gold item(s) for the qualification quiz.")
     page = request.POST.get("page", "")
@@ -172,14 +168,15 @@ def study_gold(request, study):
 @study_view(EDIT)
 def study_merge_duplicates(request, study):
     """Merge the identical candidates of every item (the study page's button when some are shown twice)."""
-    if study.status not in (Study.Status.DRAFT, Study.Status.READY):
+    if not study.is_editable:
         messages.error(request, f"The study is {study.get_status_display().lower()}: what its items show can only "
                                 "change before it is published.")
     elif study.keep_duplicate_candidates:
         messages.error(request, "This study keeps identical candidates apart (setting “keep duplicate candidates”); "
                                 "turn the setting off to merge them.")
     else:
-        n = duplicates.merge_duplicates(Item.objects.filter(study=study, check_kind=""))
+        n = duplicates.merge_duplicates(Item.objects.filter(study=study).regular())
+        study_status.refresh_readiness(study)
         messages.success(request, f"Merged {n} identical candidate{'s' if n != 1 else ''}: each is shown once and its "
                                   "rank is credited to every system that produced it." if n else
                          "No identical candidates to merge.")
@@ -189,7 +186,7 @@ def study_merge_duplicates(request, study):
 @require_POST
 @study_view(EDIT)
 def study_close(request, study):
-    return status_change(request, study, publishing.close, "Not closed",
+    return status_change(request, study, study_status.close, "Not closed",
                          "Closed: no new tasks are handed out. Results stay available.")
 
 
@@ -212,7 +209,7 @@ def _import_page(request, study, form, plan=None, token=None, status=200):
 
 
 def _importable(request, study) -> bool:
-    if study.status in (Study.Status.DRAFT, Study.Status.READY):
+    if study.is_editable:
         return True
     messages.error(request, f"The study is {study.get_status_display().lower()}: items and candidates can only "
                             "be imported while it is a draft or ready.")

@@ -1,13 +1,9 @@
 """Applying: a confirmed plan without problems → database rows and stored clips, all or nothing."""
 from __future__ import annotations
 
-import io
-
-import numpy as np
-from django.core.files.base import ContentFile
 from django.db import IntegrityError, transaction
 
-from backend.studies import duplicates
+from backend.studies import duplicates, status
 from backend.studies.models import Candidate, Item, MotionClip, Study, System
 
 from .plan import Clip, ImportPlan, Problem
@@ -30,16 +26,9 @@ def import_now(study: Study, filename: str, data: bytes) -> dict:
 
 
 def _store_clip(clip: Clip, saved: list) -> MotionClip:
-    # Stored names are opaque (a random uid): media URLs must not leak system or file names.
-    obj = MotionClip(skeleton=clip.skeleton, fps=clip.fps, n_frames=clip.n_frames, n_joints=clip.n_joints,
-                     source=clip.source[:300], sha256=clip.sha256)
-    obj.joints.save(f"{obj.uid.hex}.npy", ContentFile(clip.npy_bytes), save=False)
-    saved.append(obj.joints)
-    if clip.features is not None:
-        buf = io.BytesIO()
-        np.save(buf, clip.features, allow_pickle=False)
-        obj.features.save(f"{obj.uid.hex}.npy", ContentFile(buf.getvalue()), save=False)
-        saved.append(obj.features)
+    # Stored names are opaque (the clip's uid): media URLs must not leak system or file names.
+    obj = MotionClip.from_joints(clip.joints, source=clip.source, features=clip.features, data=clip.npy_bytes)
+    saved.extend(obj.files())
     obj.save()
     return obj
 
@@ -60,7 +49,7 @@ def apply_plan(plan: ImportPlan) -> dict:
             for name in list(plan.new_systems) + list(plan.reused_systems):
                 kind = plan.new_systems.get(name, System.Kind.IMPORTED)
                 systems[name], _ = System.objects.get_or_create(name=name, defaults={"kind": kind})
-            items = {i.external_id: i for i in Item.objects.filter(study=plan.study, check_kind="")}
+            items = {i.external_id: i for i in Item.objects.filter(study=plan.study).regular()}
             for new in plan.items.values():
                 motion = _store_clip(new.motion, saved_files) if new.motion else None
                 items[new.external_id] = Item.objects.create(
@@ -77,6 +66,7 @@ def apply_plan(plan: ImportPlan) -> dict:
                 Candidate.objects.create(item=items[c.item_id], system=systems[c.system], text=c.text, motion=motion)
                 touched.add(items[c.item_id].pk)
             merged = duplicates.merge_duplicates(touched)  # identical candidates are shown once (setting permitting)
+            status.refresh_readiness(plan.study)  # a fully imported study is ready to publish
     except (IntegrityError, KeyError) as exc:
         _delete_files(saved_files)
         raise StaleImport(f"the study changed since the preview ({exc}); upload the file again") from exc

@@ -33,7 +33,7 @@ class _Builder:
         self.caption = study.kind == Study.Kind.CAPTION_RANKING
         self.plan = ImportPlan(study=study, filename=filename)
         self.existing_items = {
-            i.external_id: i for i in Item.objects.filter(study=study, check_kind="").select_related("motion")
+            i.external_id: i for i in Item.objects.filter(study=study).regular().select_related("motion")
         }
         self.existing_pairs = set(
             Candidate.objects.filter(item__study=study).values_list("item__external_id", "system__name"))

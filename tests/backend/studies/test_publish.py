@@ -3,7 +3,7 @@ import pytest
 from django.urls import reverse
 
 from backend.raters import launch
-from backend.studies import publishing
+from backend.studies import publishing, status
 from backend.studies.models import Candidate, Item, System
 
 from .helpers import clip_record
@@ -53,7 +53,7 @@ def test_publish_a_complete_study_then_close_it(rc, make_study):
     assert study.status == "closed" and study.closed_at is not None
     assert "Closed" in next(str(m) for m in r.context["messages"])
     # Neither can happen twice.
-    assert publishing.close(study) == ["only a live study can be closed; this one is closed"]
+    assert status.close(study) == ["only a live study can be closed; this one is closed"]
     assert launch.publish(study) == ["the study is closed; only draft or ready studies can be published"]
 
 

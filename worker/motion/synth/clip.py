@@ -114,6 +114,16 @@ def _finish(world: Segment, plan, spans, style, rng, text_rng, seed: int, name: 
                      templates=templates)
 
 
+def clip_seed(seed: int, index: int) -> int:
+    """The seed of clip ``index`` of the corpus of ``seed`` (independent of how the work is split)."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+def clip_name(index: int) -> str:
+    """The name of clip ``index`` of the corpus (its file stem)."""
+    return f"{index:06d}"
+
+
 def make_clip(seed: int, name: str | None = None) -> SynthClip:
     """The clip of one seed (deterministic: the same seed gives the same bytes)."""
     plan_rng, rng, text_rng = _streams(seed)

@@ -32,21 +32,12 @@ from ..skeleton import HUMANML3D
 from ..text import tokenize_batch, write_glove_dir
 from . import metrics
 from .captions import describe
-from .clip import make_clip, sample_plan
+from .clip import clip_name, clip_seed, make_clip, sample_plan  # the naming lives with the clip (no text)
 from .segments import sample_style
 from .vectors import DIM, train_vectors
 
 GENERATOR_VERSION = 1
 DEFAULT_CLIPS = 3000
-
-
-def clip_seed(seed: int, index: int) -> int:
-    """The seed of clip ``index`` of the corpus of ``seed`` (independent of how the work is split)."""
-    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
-
-
-def clip_name(index: int) -> str:
-    return f"{index:06d}"
 
 
 def make_corpus(n_clips: int, seed: int = 0):

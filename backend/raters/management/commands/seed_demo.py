@@ -39,7 +39,7 @@ def example_rows() -> list[dict]:
 
 def motions_zip(item_ids: list[str]) -> bytes:
     """The example items' motions, regenerated from their synth seeds (item id synth_<seed>)."""
-    from worker.motion.synth import make_clip
+    from worker.motion.synth.clip import make_clip
 
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
