@@ -196,7 +196,11 @@ def newton(design: ChoiceDesign, weights: np.ndarray | None = None, initial: np.
         ww = w[:, :, None] * w[:, None, :]
         H = ww * Q - eye[None] * wD[:, :, None]
         H -= (al * k)[:, None, None] * (eye[None] * w[:, :, None] - ww / k)
-        step = np.linalg.solve(H - ones[None], -grad[..., None])[..., 0]
+        A = H - ones[None] - 1e-10 * eye[None]     # the ridge only matters for data sets of (almost) no weight
+        try:
+            step = np.linalg.solve(A, -grad[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.einsum("bij,bj->bi", np.linalg.pinv(A), -grad)
         step -= step.mean(axis=1, keepdims=True)
         # Damping: halve the step until Φ does not decrease (a full step almost always passes).
         f0 = _objective(design, th, aa, CC, al) if f_prev is None else f_prev[np.isin(prev_active, active)]
