@@ -5,6 +5,7 @@ and by the `web`-queue task (backend.results.tasks).
 Settings (Django settings or environment variables of the same name):
 - RESULTS_BOOTSTRAP (default 1000): bootstrap resamples.
 - RESULTS_BOOTSTRAP_SCHEME (default "raters+items").
+- RESULTS_RATER_AWARE (default 1): also fit the rater-aware Plackett–Luce model (aggregation/rater_aware.py).
 """
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import time
 from django.conf import settings
 from django.utils import timezone
 
-from .aggregation import analyse
+from .aggregation import analyse, clean
+from .aggregation import plackett_luce, rater_aware
 from .figures import render_all
 from .loading import EXCLUDED_STATUSES, StudyData, load_study
 from .models import AggregateResult
@@ -34,7 +36,29 @@ def setting(name: str, default):
 
 def analysis_params(study) -> dict:
     return {"n_boot": setting("RESULTS_BOOTSTRAP", 1000), "scheme": setting("RESULTS_BOOTSTRAP_SCHEME", "raters+items"),
-            "seed": int(study.seed or 0) % (2 ** 32), "level": 0.95, "alpha_test": 0.05}
+            "seed": int(study.seed or 0) % (2 ** 32), "level": 0.95, "alpha_test": 0.05,
+            "rater_aware": setting("RESULTS_RATER_AWARE", 1)}
+
+
+def quiz_scores(sd: StudyData) -> dict:
+    """rater index -> share of gold quiz questions answered right (raters who took the quiz)."""
+    from backend.raters.models import Qualification
+
+    index = {r.id: k for k, r in enumerate(sd.raters)}
+    rows = Qualification.objects.filter(study=sd.study, via=Qualification.Via.QUIZ, rater_id__in=list(index))
+    return {index[q.rater_id]: float(q.score) for q in rows if q.score is not None}
+
+
+def rater_aware_payload(sd: StudyData, payload: dict) -> dict | None:
+    """The rater-aware fit beside the plain one (None when there is nothing to compare)."""
+    if not payload.get("pl") or len(payload.get("ranked_systems") or []) < 2:
+        return None
+    p = sd.params
+    base = plackett_luce.fit(sd.data)
+    tau = [r.get("tau") for r in payload.get("raters") or []]
+    out = rater_aware.summarise(sd.data, payload["labels"], n_boot=p["n_boot"], seed=p["seed"], level=p["level"],
+                                attention=sd.attention, quiz=quiz_scores(sd), tau=tau, base=base)
+    return clean(out)
 
 
 def load(study) -> StudyData:
@@ -60,6 +84,7 @@ def compute_payload(sd: StudyData, progress=None) -> dict:
     payload["attention"] = {str(k): v for k, v in sd.attention.items()}
     payload["per_rater_status"] = {str(k): v for k, v in sd.per_rater_status.items()}
     payload["params"] = p
+    payload["rater_aware"] = rater_aware_payload(sd, payload) if p.get("rater_aware", 1) else None
     payload["fingerprint"] = sd.fingerprint
     payload["task_ids"] = sd.task_ids
     return payload

@@ -344,6 +344,54 @@ def metric_agreement(payload):
     return fig
 
 
+def rater_aware(payload):
+    """Worths under the plain and the rater-aware fit side by side, and every rater's reliability η."""
+    ra = payload["rater_aware"]
+    order = _ranked_order(payload)
+    rows = {row["system"]: row for row in payload["summary"]}
+    fig = _fig(10.5, max(0.5 * len(order), 0.16 * len(ra["raters"]) * 0.5) + 2.0)
+    ax, bx = fig.subplots(1, 2, width_ratios=[1.1, 1])
+    ys = list(range(len(order)))[::-1]
+    for y, j in zip(ys, order):
+        for dy, v, ci, col, lab in ((0.16, rows[j].get("p_first"), rows[j].get("p_first_ci"), "#9aa4ae", "unweighted"),
+                                    (-0.16, ra["p_first"][j], [ra["p_first_ci"][0][j], ra["p_first_ci"][1][j]], ACCENT,
+                                     "rater-aware")):
+            if not _ok(v):
+                continue
+            if ci and _ok(ci[0]) and _ok(ci[1]):
+                ax.plot([ci[0] * 100, ci[1] * 100], [y + dy] * 2, color=col, lw=2.2, solid_capstyle="butt")
+            ax.plot([v * 100], [y + dy], "o", color=col, ms=5.5, label=lab if y == ys[0] else None, zorder=3)
+    ax.set_yticks(ys, [_label(payload, j) for j in order])
+    ax.set_xlabel("P(ranked first) under the fit (%)")
+    ax.legend(frameon=False, fontsize=8.5, loc="lower right")
+    ax.grid(axis="x", color="#eceff2", lw=0.8)
+    ax.set_title("Worths, both fits", fontsize=10, loc="left")
+    raters = [r for r in ra["raters"] if _ok(r.get("eta"))]
+    raters.sort(key=lambda r: r["eta"])
+    att = payload.get("attention") or {}
+    for i, r in enumerate(raters):
+        lo, hi = (r.get("eta_ci") or [None, None])
+        failed = (att.get(str(r["rater"])) or {}).get("failed", 0) > 0
+        col = "#c0392b" if failed else ACCENT
+        if _ok(lo) and _ok(hi):
+            bx.plot([i, i], [lo, hi], color=col, lw=1.2, alpha=0.7)
+        bx.plot([i], [r["eta"]], "o", color=col, ms=3.5)
+    bx.set_ylim(-0.02, 1.02)
+    bx.set_xlabel("raters, least reliable first (red: failed an attention check)")
+    bx.set_ylabel("η = P(a ranking is informative)")
+    bx.set_xticks([])
+    bx.set_title("Rater reliability with 95% interval", fontsize=10, loc="left")
+    pos = ra.get("position") or {}
+    extra = ""
+    if pos:
+        fs = pos.get("first_share") or []
+        extra = (f" · random rankings that follow the display: {100 * (pos.get('share_positional') or 0):.0f}%, "
+                 f"first-shown put first {100 * (fs[0] or 0):.0f}% of those")
+    _title(fig, "Rater-aware Plackett–Luce: each rater informative with probability η, random otherwise\n"
+                f"{_n_text(payload['n_rankings'])} · {ra['bootstrap']['n_boot']} cluster-bootstrap resamples{extra}")
+    return fig
+
+
 # ---------------------------------------------------------------- registry
 def _have_comparison(p):
     return len(p.get("ranked_systems") or []) >= 2 and p.get("summary") and p.get("win")
@@ -358,6 +406,7 @@ FIGURES = {
     "agreement": ("Rater agreement", agreement, lambda p: bool(p.get("kendall_w"))),
     "position_bias": ("Position bias", position_bias, lambda p: bool(p.get("position_bias"))),
     "metric_agreement": ("Human vs metric", metric_agreement, lambda p: bool(p.get("metrics"))),
+    "rater_aware": ("Rater-aware fit", rater_aware, lambda p: _have_comparison(p) and bool(p.get("rater_aware"))),
 }
 
 

@@ -1,6 +1,6 @@
 from django.urls import path
 
-from backend.results import views
+from backend.results import planning, views
 
 app_name = "results"
 urlpatterns = [
@@ -11,4 +11,5 @@ urlpatterns = [
     path("<slug:slug>/export/<str:name>", views.export, name="export"),
     path("<slug:slug>/metrics/", views.upload_metrics, name="metrics_upload"),
     path("<slug:slug>/metrics/delete/", views.delete_metric, name="metrics_delete"),
+    path("<slug:slug>/planner/", planning.planner_page, name="planner"),
 ]

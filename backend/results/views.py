@@ -38,6 +38,10 @@ FIGURE_TEXT = {
     "position_bias": ("Position bias", "first place by display position",
                       ("How often the candidate shown at each display position was ranked first; with randomised or "
                       "counterbalanced orders this should be flat.")),
+    "rater_aware": ("Rater-aware Plackett–Luce", "rater-aware PL worth and rater reliability",
+                    ("Left: P(ranked first) under the plain fit (grey) and under the rater-aware fit (blue), in which "
+                     "each rater's ranking is informative with probability η and random otherwise (uniform, or "
+                     "following the display order), with 95% cluster-bootstrap intervals. Right: each rater's η.")),
     "metric_agreement": ("Human vs automatic metrics", "Kendall τ, human vs metric",
                          ("Kendall τ between the human ordering (mean rank) and each metric's ordering: averaged over "
                          "items, and over the systems' overall scores.")),
@@ -150,7 +154,26 @@ def build_context(study, result: AggregateResult, sd) -> dict:
                       for n, (_, label) in EXPORTS.items()]
     ctx["bootstrap"] = p.get("bootstrap")
     ctx["pl"] = p.get("pl")
+    ctx["rater_aware"] = _rater_aware_context(p, meta)
     return ctx
+
+
+def _rater_aware_context(p, meta):
+    ra = p.get("rater_aware")
+    if not ra:
+        return None
+    rows = {r["system"]: r for r in p.get("summary") or []}
+    systems = [{"name": meta[j]["name"] if j < len(meta) else p["labels"][j], "plain": rows.get(j, {}).get("theta"),
+                "plain_ci": rows.get(j, {}).get("theta_ci"), "theta": ra["theta"][j],
+                "theta_ci": [ra["theta_ci"][0][j], ra["theta_ci"][1][j]], "p_first": ra["p_first"][j],
+                "p_first_ci": [ra["p_first_ci"][0][j], ra["p_first_ci"][1][j]]}
+               for j in ra["order"]]
+    labels = {r: m["label"] for r, m in enumerate(p.get("raters_meta") or [])}
+    att = p.get("attention") or {}
+    raters = sorted(({**r, "label": labels.get(r["rater"], f"rater {r['rater'] + 1}"),
+                      "att": att.get(str(r["rater"])) or {}} for r in ra["raters"] if r.get("eta") is not None),
+                    key=lambda r: r["eta"])
+    return {**ra, "system_rows": systems, "rater_rows": raters}
 
 
 @study_view(VIEW)

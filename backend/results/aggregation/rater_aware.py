@@ -460,3 +460,90 @@ def bootstrap(f: RaterAwareFit, n_boot: int = 1000, seed: int = 0, level: float 
             res.replicates[key] = centre + sc * (rep - centre)
             res.scale[key] = sc
     return res
+
+
+def _spearman(x, y):
+    from scipy.stats import spearmanr
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+        return None, int(ok.sum())
+    return float(spearmanr(x[ok], y[ok])[0]), int(ok.sum())
+
+
+def relation(eta: np.ndarray, attention: dict | None = None, quiz: dict | None = None, tau=None) -> dict:
+    """How the reliabilities go with the raters' other records: attention checks (rater -> {passed, failed}),
+    gold quiz scores (rater -> share correct) and the leave-one-out τ with the consensus (list per rater)."""
+    out = {}
+    R = len(eta)
+    if attention:
+        rate = np.full(R, np.nan)
+        failed = np.zeros(R, dtype=bool)
+        for r, v in attention.items():
+            r = int(r)
+            n = v.get("passed", 0) + v.get("failed", 0)
+            if r < R and n:
+                rate[r] = v.get("passed", 0) / n
+                failed[r] = v.get("failed", 0) > 0
+        has = np.isfinite(rate) & np.isfinite(eta)
+        rho, n = _spearman(eta, rate)
+        out["attention"] = {"n_raters": int(has.sum()), "spearman": rho,
+                            "eta_failed": float(np.nanmean(eta[has & failed])) if (has & failed).any() else None,
+                            "eta_passed": float(np.nanmean(eta[has & ~failed])) if (has & ~failed).any() else None,
+                            "n_failed": int((has & failed).sum())}
+    if quiz:
+        score = np.full(R, np.nan)
+        for r, v in quiz.items():
+            if int(r) < R:
+                score[int(r)] = v
+        rho, n = _spearman(eta, score)
+        out["gold"] = {"n_raters": n, "spearman": rho}
+    if tau is not None:
+        rho, n = _spearman(eta, np.array([np.nan if t is None else t for t in tau], float))
+        out["consensus_tau"] = {"n_raters": n, "spearman": rho}
+    return out
+
+
+def summarise(data: RankingData, labels, n_boot: int = 1000, seed: int = 0, level: float = 0.95,
+              attention: dict | None = None, quiz: dict | None = None, tau=None, position_bias: bool = True,
+              base: pl.PLFit | None = None) -> dict | None:
+    """The rater-aware fit, its bootstrap and its relation to the raters' other records, JSON-ready (NaN ->
+    None through summary.clean by the caller)."""
+    f = fit(data, position_bias=position_bias, base=base)
+    if f is None:
+        return None
+    boot = bootstrap(f, n_boot=n_boot, seed=seed, level=level)
+    n = data.n_systems
+    theta = np.full(n, np.nan)
+    pf = np.full(n, np.nan)
+    theta[f.systems], pf[f.systems] = f.theta, f.p_first
+    tlo, thi = (np.full(n, np.nan) for _ in range(2))
+    plo, phi = (np.full(n, np.nan) for _ in range(2))
+    a, b = boot.ci("theta", min_share=0.9)
+    tlo[f.systems], thi[f.systems] = a, b
+    a, b = boot.ci("p_first", min_share=0.9)
+    plo[f.systems], phi[f.systems] = a, b
+    elo, ehi = boot.ci("eta")
+    n_r = np.bincount(data.raters, minlength=len(f.eta))
+    z_mean = np.bincount(data.raters, weights=f.z, minlength=len(f.eta)) / np.maximum(n_r, 1)
+    raters = [{"rater": r, "eta": f.eta[r], "eta_ci": [elo[r], ehi[r]], "n_rankings": int(n_r[r]),
+               "rho": None if f.rho is None else f.rho[r], "mean_z": z_mean[r] if n_r[r] else None}
+              for r in range(len(f.eta))]
+    pos = None
+    if f.gamma is not None:
+        flo, fhi = boot.ci("first_share", min_share=0.9)
+        pos = {"n_positions": f.n_positions, "gamma": f.gamma, "first_share": f.random_first_share,
+               "first_share_ci": [flo, fhi], "share_positional": float(np.average(f.zp, weights=None))}
+    plain_order = None if base is None else [int(base.systems[j]) for j in np.argsort(-base.theta)]
+    order = [int(f.systems[j]) for j in np.argsort(-f.theta)]
+    return {"theta": theta, "theta_ci": [tlo, thi], "p_first": pf, "p_first_ci": [plo, phi],
+            "systems": f.systems, "order": order, "plain_order": plain_order,
+            "order_differs": plain_order is not None and plain_order != order,
+            "raters": raters, "position": pos, "position_confounded": f.problem.position_confounded,
+            "position_association": f.problem.position_association,
+            "share_informative": float(f.z.mean()) if data.m else None,
+            "loglik": f.loglik, "loglik_unweighted": f.loglik_unweighted, "n_iter": f.n_iter,
+            "converged": f.converged, "bootstrap": {"n_boot": n_boot, "scheme": boot.scheme, "steps": boot.max_em_iter,
+                                                     "seed": seed, "level": level},
+            "relation": relation(f.eta, attention, quiz, tau), "labels": list(labels)}
