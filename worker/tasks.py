@@ -71,10 +71,41 @@ def _start_heartbeat(sender=None, **_):
 
     queues = [q.name for q in sender.task_consumer.queues]
     _heartbeat.append(Heartbeat(app.conf.broker_url, sender.hostname, queues).start())
-    if "render" in queues:  # pyrender's import (~2 s) is paid now, not by the first preview (the pool forks after)
-        import threading
 
+
+
+@signals.worker_process_init.connect
+def _warm_models(**_):
+    """Each pool process loads what its first task needs in the background as it starts: the default checkpoints
+    (and spaCy) for model work, pyrender for previews; the first visitor or study batch would otherwise pay for it
+    (several seconds on a small box)."""
+    import sys
+    import threading
+
+    argv = sys.argv  # a forked pool process: its worker's command line names the queues (-Q a,b)
+    queues = {q for i, a in enumerate(argv[:-1]) if a in ("-Q", "--queues") for q in argv[i + 1].split(",")}
+    if "render" in queues:  # pyrender's import (~2 s) is paid now, not by the first preview
         threading.Thread(target=lambda: __import__("worker.render.preview"), daemon=True).start()
+    if queues and not {"interactive", "batch"} & queues:
+        return  # a render-only worker holds no model
+
+    def warm():
+        from worker import model_batches
+        from worker.tm2t import registry
+
+        try:
+            model_batches.generate(checkpoint=registry.default_name("text2motion"), texts=["a person walks"], seed=0)
+            from worker.motion.wire import encode_joints
+            from worker.render.synthetic import walking_figure
+
+            clips = [{"request_id": "0", "joints": encode_joints(walking_figure(n_frames=40))}]
+            model_batches.describe(checkpoint=registry.default_name("motion2text"), clips=clips)
+        except Exception as exc:  # noqa: BLE001 - no default checkpoint here: the first task says why
+            import logging
+
+            logging.getLogger(__name__).info("no warm-up: %s", exc)
+
+    threading.Thread(target=warm, name="motioneval-warm", daemon=True).start()
 
 
 @signals.worker_shutdown.connect

@@ -3,7 +3,7 @@
 Stack."""
 import pytest
 
-from tests.services import MODEL_QUEUES, start_redis, start_worker, stop
+from tests.services import MODEL_QUEUES, point_app_at, start_redis, start_worker, stop
 
 
 @pytest.fixture(scope="session")
@@ -15,9 +15,8 @@ def redis_url(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def models_worker(redis_url, tmp_path_factory):
-    """A real `celery -A worker.celery_app worker -Q interactive,batch,render` process; yields the worker's Celery app
-    configured for the same Redis, so tests call tasks exactly as the backend does (by name)."""
+def session_models_worker(redis_url, tmp_path_factory):
+    """A real `celery -A worker.celery_app worker -Q interactive,batch,render` process for the session."""
     from worker.celery_app import app
 
     logfile = tmp_path_factory.mktemp("celery") / "worker.log"
@@ -25,6 +24,15 @@ def models_worker(redis_url, tmp_path_factory):
                         ready=lambda a: a.send_task("worker.ping").get(timeout=2) == "pong")
     yield app
     stop(proc)
+
+
+@pytest.fixture
+def models_worker(session_models_worker, redis_url):
+    """The session's model worker and the worker's Celery app pointed at its Redis again for this test (other
+    tests' fixtures point the same app at Redis servers of their own, which are gone by now), so tests call
+    tasks exactly as the backend does (by name)."""
+    point_app_at(session_models_worker, redis_url)
+    return session_models_worker
 
 
 @pytest.fixture(scope="session")

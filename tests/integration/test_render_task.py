@@ -12,7 +12,8 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 def test_render_preview_through_a_real_worker(models_worker, tmp_path):
     joints_path = tmp_path / "clip.npy"
-    np.save(joints_path, walking_figure("humanml3d", 40, speed=0.5))
+    # Long enough that its PROGRESS state lasts while the test polls (a frame takes a few milliseconds now).
+    np.save(joints_path, walking_figure("humanml3d", 400, speed=0.5))
     result = models_worker.send_task("worker.render_preview",
                                      args=[str(joints_path), "humanml3d", str(tmp_path / "previews" / "clip")],
                                      kwargs={"formats": ["mp4", "png"], "size": 128}, queue="render")
@@ -28,7 +29,7 @@ def test_render_preview_through_a_real_worker(models_worker, tmp_path):
     for p in paths:
         assert (tmp_path / "previews" / p.rsplit("/", 1)[1]).stat().st_size > 1000
     assert "PROGRESS" in states, states
-    assert all(p["total"] == 40 and 0 < p["done"] <= 40 for p in progress)
+    assert all(p["total"] == 400 and 0 < p["done"] <= 400 for p in progress)
 
 
 def test_bad_clip_is_a_clear_failure(models_worker, tmp_path):
