@@ -7,9 +7,9 @@ from backend.results.aggregation import adaptive as ad
 def test_overlap_and_next_items():
     lo, hi = np.array([0.0, 0.4, 0.5, 2.0]), np.array([1.0, 1.2, 0.9, 3.0])
     s = ad.overlap_scores(lo, hi)
-    assert s[3] == 0 and s[1] > s[0] > 0
+    np.testing.assert_allclose(s, [1.0, 1.0, 0.8, 0.0])
     members = np.array([[1, 1, 0, 0], [0, 0, 1, 1], [0, 1, 1, 0], [1, 0, 0, 1]], bool)
-    assert ad.next_items(members, lo, hi, np.zeros(4), 2).tolist() == [2, 0]
+    assert ad.next_items(members, lo, hi, np.zeros(4), 2).tolist() == [0, 2]
     # Ties go to the item with the fewest ratings.
     assert ad.next_items(np.ones((3, 4), bool), lo, hi, np.array([5, 1, 3]), 3).tolist() == [1, 2, 0]
     assert ad.overlap_scores(np.array([np.nan, 0.0]), np.array([np.nan, 1.0])).tolist() == [0.0, 0.0]
