@@ -1,4 +1,4 @@
-"""TM2T generation speed on this machine, paper-sized models with random weights.
+"""TM2T and T2M-GPT generation speed on this machine, paper-sized models with random weights.
 
     .venv/bin/python bench/generation.py            # 300 samples / captions (a few minutes on 2 cores)
     .venv/bin/python bench/generation.py --quick    # 40
@@ -11,6 +11,10 @@ Prints, from one run:
   the official re-decoding of the whole prefix;
 - the FLOPs of each run (counted by torch.utils.flop_counter on the batched run) next to the fp32 matrix-
   multiply rate measured here, i.e. how far each run is from this machine's limit.
+- T2M-GPT text→motion (GPT sampling + VQ-VAE decoder + features → joints), N samples: batched with the
+  key/value cache vs one at a time, and vs the release's own loop (one text at a time, the whole prefix run
+  again for each new code), both measured on a subset and scaled to N (``--family t2mgpt`` runs this part
+  alone; ``--t2mgpt-subset``);
 With random weights eos is almost never the most likely token, so every motion runs to 49 tokens and every
 caption to 30 positions: the longest case. Inputs are random word vectors and random token sequences
 (lengths as in HumanML3D: captions of 5–22 tokens, clips of 10–49 tokens).
@@ -26,6 +30,9 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from worker.motion.features import features_to_joints
+from worker.t2mgpt import sampling as t2mgpt_sampling
+from worker.t2mgpt.gpt import GPTConfig, TextToMotionGPT
+from worker.t2mgpt.vqvae import MotionVQVAE, VQVAEConfig
 from worker.tm2t import decoding
 from worker.tm2t.motion2text import MotionToText, MotionToTextConfig
 from worker.tm2t.text2motion import TextToMotion, TextToMotionConfig
@@ -99,6 +106,89 @@ def t2m_official_style(t2m, vq, mean, std, embs, lens, seed=0):
     return out
 
 
+# --- T2M-GPT text → motion -------------------------------------------------------------------------------
+
+def t2mgpt_batched(gpt, vq, mean, std, feats, seed=0):
+    """Our way: every text in one batch, one position per step with the key/value cache, then one batched
+    VQ-VAE decode (rows of different lengths decoded exactly as alone)."""
+    from worker.t2mgpt.checkpoints import VQCheckpoint
+    from worker.t2mgpt.pipeline import decode
+
+    ids = t2mgpt_sampling.sample(gpt, feats, seed=seed)  # the release's sampling: whole distribution
+    return [features_to_joints(f) for f in decode(VQCheckpoint(vq, mean, std, None, True), ids)]
+
+
+def t2mgpt_one_at_a_time(gpt, vq, mean, std, feats, seed=0):
+    out = []
+    for i in range(len(feats)):
+        out += t2mgpt_batched(gpt, vq, mean, std, feats[i:i + 1], seed + i)
+    return out
+
+
+@torch.no_grad()
+def t2mgpt_official_style(gpt, vq, mean, std, feats, seed=0):
+    """The release's loop (``Text2Motion_Transformer.sample(feature, True)`` then ``forward_decoder``): one
+    text at a time, the whole prefix run again for every new code, a multinomial draw, stop on the end
+    token."""
+    from worker.motion.dataset import denormalise
+
+    out = []
+    for i in range(len(feats)):
+        gen = torch.Generator().manual_seed(seed + i)
+        xs = None
+        for k in range(gpt.cfg.block_size):
+            logits = gpt(xs, feats[i:i + 1])[:, -1]
+            idx = torch.multinomial(torch.softmax(logits, -1), 1, generator=gen)
+            if idx.item() == gpt.cfg.end:
+                break
+            xs = idx if xs is None else torch.cat([xs, idx], 1)
+            if k == gpt.cfg.block_size - 1:
+                xs = xs[:, :-1]
+        if xs is None:
+            xs = torch.ones(1, 1, dtype=torch.long)  # the release's evaluation decodes code 1 instead
+        x = vq.decode(xs)[0].numpy()
+        out.append(features_to_joints(denormalise(x, mean, std).astype(np.float32)))
+    return out
+
+
+def bench_t2mgpt(n: int, k: int, rng, rate: float) -> list:
+    """T2M-GPT paper sizes (VQ-VAE 19.4M, GPT 228M parameters), random weights with the release's
+    initialisation: the end token is about as likely as any code, so almost every motion runs to 50 codes
+    (200 frames), the longest case. The text features are random 512-vectors standing in for CLIP's (its
+    text tower is timed on its own line when the clip-anytorch tokenizer is installed)."""
+    torch.manual_seed(1)
+    vq = MotionVQVAE(VQVAEConfig.paper()).eval()
+    with torch.no_grad():
+        vq.vqvae.quantizer.codebook.normal_()
+    gpt = TextToMotionGPT(GPTConfig.paper()).eval()
+    mean, std = np.zeros(263, np.float32), np.ones(263, np.float32)
+    feats = torch.from_numpy(rng.normal(size=(n, 512)).astype(np.float32))
+    rows = []
+    motions, t_batch = timed(lambda: t2mgpt_batched(gpt, vq, mean, std, feats))
+    n_frames = sum(len(m) for m in motions)
+    print(f"T2M-GPT text→motion: {n} samples, {n_frames} frames ({n_frames / n:.0f} per sample)")
+    rows.append(("T2M-GPT batched, cached", t_batch, None, None, None))
+    _, t_single = timed(lambda: t2mgpt_one_at_a_time(gpt, vq, mean, std, feats[:k]))
+    rows.append((f"T2M-GPT one at a time, cached (measured on {k}, ×{n / k:g})", t_single * n / k, None, None, t_batch))
+    _, t_off = timed(lambda: t2mgpt_official_style(gpt, vq, mean, std, feats[:k]))
+    rows.append((f"T2M-GPT official loop, one at a time (measured on {k}, ×{n / k:g})", t_off * n / k, None, None,
+                 t_batch))
+    try:
+        from worker.t2mgpt.text import ClipTextConfig, ClipTextEncoder, _tokenizer_module
+
+        clip = ClipTextEncoder(ClipTextConfig()).eval()
+        with torch.no_grad():
+            clip.positional_embedding.normal_(0, 0.01)
+            clip.text_projection.normal_(0, 0.05)
+        clip.tokenizer = _tokenizer_module()
+        prompts = [" ".join(["a person walks forward and turns"] * int(r)) for r in rng.integers(1, 4, size=n)]
+        _, t_clip = timed(lambda: clip(prompts))
+        rows.append((f"CLIP ViT-B/32 text tower, {n} prompts (random weights)", t_clip, None, None, None))
+    except Exception as exc:  # noqa: BLE001 -- the tokenizer package is optional for the bench
+        print(f"(CLIP text tower not timed: {exc})")
+    return rows
+
+
 # --- motion → text ----------------------------------------------------------------------------------------
 
 def m2t_batched(m2t, tokens, cached=True):
@@ -109,10 +199,25 @@ def m2t_one_at_a_time(m2t, tokens, cached=True):
     return [decoding.captions(m2t, [t], method="beam", beam_size=2, max_len=30, cached=cached)[0] for t in tokens]
 
 
+def print_rows(rows, rate: float) -> None:
+    print(f"\n{'run':<72} {'seconds':>8} {'× slower':>9} {'GFLOP/s':>8} {'× limit':>8}")
+    for name, seconds, done, useful, base in rows:
+        slower = f"{seconds / base:.1f}" if base else "1"
+        gflops = f"{done / seconds / 1e9:8.0f}" if done else f"{'—':>8}"
+        limit = f"{seconds / (useful / (rate * 1e9)):8.2f}" if useful else f"{'—':>8}"
+        print(f"{name:<72} {seconds:8.2f} {slower:>9} {gflops} {limit}")
+    print("(GFLOP/s: FLOPs the run computes per second; × limit: its time over the time the useful work, the\n"
+          " batched run's FLOPs, takes at the matmul rate; — : not counted)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="40 samples/captions instead of 300")
     ap.add_argument("-n", type=int, default=None, help="samples and captions (default 300, --quick 40)")
+    ap.add_argument("--family", choices=("all", "tm2t", "t2mgpt"), default="all",
+                    help="which family's models to time (default both, TM2T first)")
+    ap.add_argument("--t2mgpt-subset", type=int, default=None,
+                    help="texts for T2M-GPT's one-at-a-time runs, scaled up to n (default n/30, at least 5)")
     ap.add_argument("--official-subset", type=int, default=None,
                     help="clips for the official-style (uncached, one at a time) caption run, scaled up to n "
                          "(default n/10, at least 10)")
@@ -122,21 +227,26 @@ def main() -> None:
     torch.set_grad_enabled(False)
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
-    print(f"TM2T generation bench: n={n}, torch {torch.__version__}, {torch.get_num_threads()} threads, "
+    print(f"TM2T and T2M-GPT generation bench: n={n}, torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     rate = matmul_rate()
     print(f"fp32 matmul (2048², best of 3): {rate:.0f} GFLOP/s\n")
-
-    vq = VQTokenizer(VQConfig.paper()).eval()
-    t2m = TextToMotion(TextToMotionConfig.paper()).eval()
-    m2t = MotionToText(MotionToTextConfig.paper()).eval()
-    mean, std = np.zeros(263, np.float32), np.ones(263, np.float32)
 
     rows = []
 
     def report(name, seconds, done, useful, base=None):
         """done: FLOPs this run computes; useful: FLOPs of the batched, cached run (the work itself)."""
         rows.append((name, seconds, done, useful, base))
+
+    if args.family in ("all", "t2mgpt"):
+        rows += bench_t2mgpt(n, args.t2mgpt_subset or max(5, n // 30), rng, rate)
+    if args.family == "t2mgpt":
+        print_rows(rows, rate)
+        return
+    vq = VQTokenizer(VQConfig.paper()).eval()
+    t2m = TextToMotion(TextToMotionConfig.paper()).eval()
+    m2t = MotionToText(MotionToTextConfig.paper()).eval()
+    mean, std = np.zeros(263, np.float32), np.ones(263, np.float32)
 
     # text → motion
     lens = torch.from_numpy(rng.integers(5, 23, size=n))
@@ -173,13 +283,7 @@ def main() -> None:
     report(f"m2t one at a time, uncached = official (measured on {subset}, ×{n / subset:g})", t_official,
            f_uncached, f_cached, t_cached)
 
-    print(f"\n{'run':<66} {'seconds':>8} {'× slower':>9} {'GFLOP/s':>8} {'× limit':>8}")
-    for name, seconds, done, useful, base in rows:
-        slower = f"{seconds / base:.1f}" if base else "1"
-        limit = seconds / (useful / (rate * 1e9))
-        print(f"{name:<66} {seconds:8.2f} {slower:>9} {done / seconds / 1e9:8.0f} {limit:8.2f}")
-    print("(GFLOP/s: FLOPs the run computes per second; × limit: its time over the time the useful work, the\n"
-          " batched run's FLOPs, takes at the matmul rate)")
+    print_rows(rows, rate)
     t2m_limit = t_batch / (f_t2m / (rate * 1e9))
     print(f"\ntargets: t2m batched vs one at a time {t_single / t_batch:.1f}× (≥ 5), "
           f"cached vs uncached beam search {t_uncached / t_cached:.1f}× batched, "

@@ -194,7 +194,8 @@ def inventory(worker: str = "") -> dict:
     a retrieval baseline serves both directions)."""
     from worker.tm2t import registry
 
-    defaults = {registry.default_name("motion2text"), registry.default_name("text2motion")}
+    defaults = {registry.default_name("motion2text"), registry.default_name("text2motion"),
+                registry.default_name("text2motion", family="t2mgpt")}  # each family's default names its presets
     listed = []
     for e in registry.discover().values():
         if e.kind in registry.generator_kinds():  # every family's generators (TM2T, T2M-GPT)

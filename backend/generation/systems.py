@@ -15,6 +15,7 @@ from backend.studies.models import Study, System
 
 GENERATORS = {"motion2text": (System.Generator.MOTION2TEXT,), "text2motion": (System.Generator.TEXT2MOTION,),
               "text2motion_transformer": (System.Generator.TEXT2MOTION,),
+              "t2mgpt": (System.Generator.TEXT2MOTION,),  # T2M-GPT (worker/t2mgpt), the second model family
               # the evaluation's retrieval baselines answer with the nearest training caption / motion
               "retrieval": (System.Generator.MOTION2TEXT, System.Generator.TEXT2MOTION)}
 TASK_FOR = {System.Generator.MOTION2TEXT: "worker.describe", System.Generator.TEXT2MOTION: "worker.generate"}
@@ -26,6 +27,11 @@ PRESETS = {
     System.Generator.TEXT2MOTION: [("TM2T text2motion sample", {"top_k": 100}),
                                    ("TM2T text2motion top-k 10", {"top_k": 10})],
 }
+# Presets of one kind of checkpoint, where its family decodes differently. T2M-GPT's release samples from the
+# whole distribution (top_k None) until the end token is drawn, up to 50 codes (max_tokens None: its own limit).
+KIND_PRESETS = {"t2mgpt": [("T2M-GPT sample", {"top_k": None, "max_tokens": None}),
+                           ("T2M-GPT top-k 10", {"top_k": 10, "max_tokens": None}),
+                           ("T2M-GPT greedy", {"top_k": 1, "max_tokens": None})]}
 RETRIEVAL_PRESETS = {System.Generator.MOTION2TEXT: [("Retrieval: nearest caption", {})],
                      System.Generator.TEXT2MOTION: [("Retrieval: nearest motion", {})]}
 DATASET_OF_SKELETON = {"humanml3d": "t2m", "kit": "kit"}
@@ -68,7 +74,8 @@ def offers(inventories: dict[str, dict]) -> list[Offer]:
     out = []
     for name, (c, holders) in sorted(by_ckpt.items(), key=lambda kv: (not kv[1][0].get("default"), kv[0])):
         for gen in GENERATORS[c["kind"]]:
-            presets = RETRIEVAL_PRESETS[gen] if c["kind"] == "retrieval" else PRESETS[gen]
+            presets = (RETRIEVAL_PRESETS[gen] if c["kind"] == "retrieval"
+                       else KIND_PRESETS.get(c["kind"]) or PRESETS[gen])
             for label, decoding in presets:
                 out.append(Offer(system_name(label, name, bool(c.get("default"))), gen, name, decoding,
                                  c.get("dataset", "t2m"), tuple(holders)))

@@ -115,13 +115,17 @@ class ClipTextEncoder(nn.Module):
         return self.cfg.dim_out
 
     def encode_tokens(self, tokens: torch.Tensor) -> torch.Tensor:
-        """(B, context_length) BPE ids → (B, dim_out), CLIP's ``encode_text``."""
-        x = self.token_embedding(tokens) + self.positional_embedding
+        """(B, context_length) BPE ids → (B, dim_out), CLIP's ``encode_text``. The attention is causal and the
+        feature is read at each text's end token (the largest id, as CLIP finds it), so positions past the
+        batch's last end token cannot change it: they are not computed (a 10-word prompt runs ~15 of 77)."""
+        end = tokens.argmax(-1)
+        n = int(end.max()) + 1
+        x = self.token_embedding(tokens[:, :n]) + self.positional_embedding[:n]
         x = x.permute(1, 0, 2)  # sequence first, as nn.MultiheadAttention defaults to
         for block in self.transformer.resblocks:
-            x = block(x, self.attn_mask)
+            x = block(x, self.attn_mask[:n, :n])
         x = self.ln_final(x.permute(1, 0, 2))
-        return x[torch.arange(x.shape[0]), tokens.argmax(-1)] @ self.text_projection
+        return x[torch.arange(x.shape[0]), end] @ self.text_projection
 
     @torch.inference_mode()
     def forward(self, texts: list[str]) -> torch.Tensor:

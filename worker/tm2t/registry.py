@@ -127,9 +127,16 @@ def discover(root=None) -> dict[str, Entry]:
     return found
 
 
-def default_name(task: str) -> str:
+def default_name(task: str, family: str = "tm2t") -> str:
     """The checkpoint ``describe`` (task 'motion2text') or ``generate`` ('text2motion') use by default: the
-    official one when installed, else the shipped demo model."""
+    official one when installed, else the shipped demo model. ``family='t2mgpt'`` (text2motion only): the
+    first T2M-GPT release folder under the root, else ``demo/t2mgpt``."""
+    if family == t2mgpt_family.FAMILY:
+        if task != "text2motion":
+            raise ValueError("T2M-GPT has text→motion models only")
+        released = sorted(n for n, e in _discover_tree(checkpoints_root()).items()
+                          if e.kind == t2mgpt_family.GPT and e.official)
+        return released[0] if released else DEMO_T2MGPT
     official, demo = _DEFAULTS[task]
     return official if official in _discover_tree(checkpoints_root()) else demo
 

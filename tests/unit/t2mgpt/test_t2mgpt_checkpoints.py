@@ -124,6 +124,8 @@ def test_clip_text_encoder_loads_a_state_dict_and_tokenizes_like_clip(tmp_path):
         want = ref.encode_tokens(tokens)
     assert torch.allclose(enc(["a person walks", "word " * 100]), want, atol=1e-6)
     assert want.shape == (2, 16)
+    # the short text alone runs 5 positions, beside the long one all 77: the same feature (causal attention)
+    assert torch.allclose(ref.encode_tokens(tokens[:1]), want[:1], atol=1e-5)
 
 
 def test_loader_names_every_bad_key(release_root, tmp_path):
