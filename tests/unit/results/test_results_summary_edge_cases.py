@@ -93,6 +93,9 @@ def test_full_simulated_study_has_every_figure():
                        rng=np.random.default_rng(0))
     metrics = [{"name": "BLEU", "higher_is_better": True, "item": np.random.default_rng(1).random((20, 6))}]
     out = analyse(d, labels=[f"S{j}" for j in range(6)], n_boot=200, metrics=metrics)
+    from backend.results.aggregation import clean, rater_aware
+
+    out["rater_aware"] = clean(rater_aware.summarise(d, out["labels"], n_boot=100))   # as computing.py adds it
     assert set(figures.available(out)) == set(figures.FIGURES)
     text = _assert_clean(out)
     assert "N = 60 accepted rankings" in figures.to_svg(figures.build(out, "rank_distribution"), "rank_distribution")
