@@ -51,6 +51,9 @@ MIDDLEWARE = [
     "django.middleware.security.SecurityMiddleware",
     "whitenoise.middleware.WhiteNoiseMiddleware",
     "backend.ratelimit.RateLimitMiddleware",
+    # A request whose database connection dropped runs again (backend/dbretry.py); after the rate limit,
+    # before everything that reads or writes the database.
+    "backend.dbretry.RetryDroppedConnectionMiddleware",
     "django.contrib.sessions.middleware.SessionMiddleware",
     "django.middleware.common.CommonMiddleware",
     "django.middleware.csrf.CsrfViewMiddleware",
@@ -121,6 +124,8 @@ STORAGES = {
 }
 WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 
+# A request whose database connection dropped runs again at most this many times (backend/dbretry.py).
+DB_DROPPED_RETRIES = int(os.environ.get("DB_DROPPED_RETRIES", "2"))
 # Rater requests mark expired tasks abandoned at most this often per study and process (seconds).
 RATER_EXPIRY_INTERVAL = float(os.environ.get("RATER_EXPIRY_INTERVAL", "15"))
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import resource
 import statistics
 import sys
 import tempfile
@@ -36,10 +37,12 @@ def play(stack: Stack, slug: str, raters: int, per: int, k: int, hold: float, ma
     stack.seed(slug, items=max(per, math.ceil(raters * per / k)), k=k, per=per, min_seconds=min_seconds)
     load_before = os.getloadavg()[0]
     cpu0 = stack.cpu_seconds()
+    own0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     sims = run_raters(stack.port, slug, raters, hold=hold, max_seconds=max_seconds, ramp=ramp, jitter=jitter)
     wall = time.perf_counter() - t0
     cpu1 = stack.cpu_seconds()
+    own1 = resource.getrusage(resource.RUSAGE_SELF)
     lat = [ms for r in sims for ms in r.submit_ms]
     book = ledger(stack, slug, sims, k)
     outcomes: dict[str, int] = {}
@@ -47,8 +50,11 @@ def play(stack: Stack, slug: str, raters: int, per: int, k: int, hold: float, ma
         for kind, n in r.outcomes.items():
             outcomes[kind] = outcomes.get(kind, 0) + n
     cycles = max(1, len(lat))
-    cpu = {k: 1000 * (cpu1[k] - cpu0[k]) / cycles for k in cpu0}  # ms of server CPU per task (3 requests)
-    return {"cpu_ms": cpu, "raters": raters, "wall_s": wall, "submissions": len(lat), "per_s": len(lat) / wall,
+    cpu = {k: 1000 * (cpu1[k] - cpu0[k]) / cycles for k in cpu0}  # ms of server CPU per task cycle
+    # The load generator (this process: the raters' threads) on the same cores, reported apart.
+    cpu["load generator"] = 1000 * (own1.ru_utime + own1.ru_stime - own0.ru_utime - own0.ru_stime) / cycles
+    requests = sum(r.requests for r in sims)
+    return {"cpu_ms": cpu, "requests_per_task": requests / cycles, "raters": raters, "wall_s": wall, "submissions": len(lat), "per_s": len(lat) / wall,
             "p50": pct(lat, 50), "p95": pct(lat, 95), "p99": pct(lat, 99), "mean": statistics.fmean(lat) if lat else 0,
             "outcomes": outcomes, "load_before": load_before, "load_after": os.getloadavg()[0], **book}
 
@@ -62,9 +68,10 @@ def show(name: str, r: dict):
           f"{r['same_rater_twice']}; completed {r['completed']}/{r['raters']}; retries {r['retries']}; outcomes {r['outcomes']}")
     cpu = r["cpu_ms"]
     per_task = cpu["gunicorn"] + cpu["postgres"]
-    print(f"    server CPU per task (its page, /next/ and the submit): gunicorn {cpu['gunicorn']:.0f} ms + PostgreSQL "
-          f"{cpu['postgres']:.0f} ms; {os.cpu_count()} dedicated cores would sustain about "
-          f"{1000 * (os.cpu_count() or 1) / max(per_task, 1e-3):.0f} submissions/s")
+    print(f"    server CPU per task cycle ({r['requests_per_task']:.2f} requests per submission, the rater's whole "
+          f"session included): gunicorn {cpu['gunicorn']:.1f} ms + PostgreSQL {cpu['postgres']:.1f} ms = {per_task:.1f} ms; "
+          f"{os.cpu_count()} dedicated cores would sustain about {1000 * (os.cpu_count() or 1) / max(per_task, 1e-3):.0f} "
+          f"submissions/s; the load generator itself used {cpu['load generator']:.1f} ms per task on the same cores")
 
 
 def main() -> int:

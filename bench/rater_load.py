@@ -23,6 +23,7 @@ import subprocess
 import sys
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import urlencode
@@ -92,7 +93,10 @@ class Stack:
                     "LOG_LEVEL": "WARNING",
                     # Every simulated rater shares the loopback address: lift the per-address rater budget
                     # (backend/ratelimit.py); each rater's own (per-session) budget stays as configured.
-                    "RATE_LIMIT_RATER_IP": "1000000/m"}
+                    "RATE_LIMIT_RATER_IP": "1000000/m",
+                    # ...and each simulated rater comes from its own address (X-Forwarded-For, one trusted hop), as
+                    # real raters do: their first request, before any session cookie, is not one shared budget.
+                    "RATE_LIMIT_PROXY_COUNT": "1"}
 
     # ------------------------------------------------------------ processes
 
@@ -233,6 +237,7 @@ class SimRater:
     cookies: dict = field(default_factory=dict)
     conn: http.client.HTTPConnection | None = None
     last_used: float = 0.0
+    requests: int = 0  # HTTP requests sent (retries included)
 
     def _send(self, method: str, path: str, form: dict | None) -> Response:
         # gunicorn closes a keep-alive connection idle for 2 s; like a browser, open a new one rather than
@@ -242,7 +247,9 @@ class SimRater:
             self.conn = None
         if self.conn is None:
             self.conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
-        headers = {"Cookie": "; ".join(f"{k}={v}" for k, v in self.cookies.items())}
+        headers = {"Cookie": "; ".join(f"{k}={v}" for k, v in self.cookies.items()),
+                   "X-Forwarded-For": _address(self.pid)}
+        self.requests += 1
         body = None
         if form is not None:
             body = urlencode(form)
@@ -279,9 +286,11 @@ class SimRater:
         r = self.request("GET", f"/r/{self.slug}/?" + urlencode({"PROLIFIC_PID": self.pid, "STUDY_ID": "load",
                                                                   "SESSION_ID": f"s-{self.pid}"}))
         r = self.request("POST", f"/r/{self.slug}/consent/", {"csrfmiddlewaretoken": _csrf(r.body), "consent": "agree"})
+        where = f"/r/{self.slug}/next/"
         while time.time() < self.deadline:
-            r = self.request("GET", f"/r/{self.slug}/next/")
-            where = r.headers.get("location", "")
+            if "/task/" not in where:  # the server sends /next/ (or the completion page) instead of a task
+                r = self.request("GET", where) if where.endswith("/next/") else None
+                where = r.headers.get("location", "") if r is not None else where
             if "/task/" not in where:
                 done = self.request("GET", f"/r/{self.slug}/done/")
                 match = re.search(r"LOADDONE", done.body)
@@ -301,6 +310,15 @@ class SimRater:
             # After a retry, "duplicate" means an earlier try of this same POST was counted.
             if outcome in COUNTED or (outcome == "duplicate" and self.retries > tries_before):
                 self.acked.add(task_id)
+            # The answer names what comes next, as the browser follows it: the next task's page straight
+            # away (the submission chose it), else /next/ or the completion page.
+            where = r.headers.get("location", "") or f"/r/{self.slug}/next/"
+
+
+def _address(pid: str) -> str:
+    """A distinct private address per simulated rater (sent as X-Forwarded-For)."""
+    n = zlib.crc32(pid.encode()) & 0xFFFFFF
+    return f"10.{(n >> 16) & 255}.{(n >> 8) & 255}.{n & 255}"
 
 
 def _csrf(html: str) -> str:

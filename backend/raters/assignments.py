@@ -32,16 +32,18 @@ def finish(assignment: Assignment, status: str, now=None) -> None:
     assignment.save(update_fields=["status", "completed_at", "completion_code"])
 
 
-def current_task(assignment: Assignment) -> Task | None:
+def current_task(assignment: Assignment, study: Study | None = None) -> Task | None:
     """The task this rater should see now (creating it if needed), or None when the assignment is over,
-    in which case its status says why (completed, failed attention, not qualified)."""
+    in which case its status says why (completed, failed attention, not qualified). `study`: the
+    assignment's study as the request already has it (else it is fetched)."""
     expire_due(assignment.study_id)
     with transaction.atomic():
         # One decision at a time per rater (a double-clicked /next/ waits for the first); the item slot is
         # locked by pool.claim_slot, so raters of the same study never wait for each other here.
         assignment = (Assignment.objects.select_for_update(of=("self",)).select_related("rater")
                       .get(pk=assignment.pk))
-        study = Study.objects.get(pk=assignment.study_id)
+        if study is None or study.pk != assignment.study_id:
+            study = Study.objects.get(pk=assignment.study_id)
         assignment.study = study
         if assignment.status != Assignment.Status.ACTIVE or assignment.consented_at is None:
             return None
@@ -78,8 +80,12 @@ def progress(task: Task) -> dict:
 
 def serve(task: Task) -> Task:
     """Record the first time the server shows the task; a reload keeps the first time."""
-    Task.objects.filter(pk=task.pk, first_served_at__isnull=True).update(first_served_at=clock.now())
-    task.refresh_from_db(fields=["first_served_at"])
+    if task.first_served_at is None:
+        now = clock.now()
+        if Task.objects.filter(pk=task.pk, first_served_at__isnull=True).update(first_served_at=now):
+            task.first_served_at = now
+        else:  # served at the same moment by another request: its time counts
+            task.refresh_from_db(fields=["first_served_at"])
     return task
 
 

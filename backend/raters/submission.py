@@ -10,7 +10,6 @@ only helps):
 - attention checks mark a rater's work; after max_failed_checks failures the assignment ends;
 - with require_full_playback, a submission whose events show a clip not played through is refused.
 """
-import json
 import math
 from dataclasses import dataclass, field
 
@@ -20,10 +19,7 @@ from backend.raters.models import Assignment, Task
 from backend.raters.pool import ACCEPTED, PENDING
 from backend.raters.ranking import RankingError, parse_ranking
 from backend.studies.models import Study, System
-from backend.studies.playback_rules import check_full_playback
-
-MAX_EVENTS_BYTES = 64 * 1024
-MAX_EVENT_LOG = 500
+from backend.studies.playback_rules import check_full_playback, clean_events  # the one parse of `events`
 
 
 def clip_keys(study: Study, n: int) -> list[str]:
@@ -82,35 +78,6 @@ def wait_message(seconds: float, min_seconds: int) -> str:
     return (f"Not sent yet: you submitted {_took(seconds)} after the task was first shown, and this study needs at "
             f"least {min_seconds} seconds per task. Your ranking is kept; submit it again in {left} "
             f"second{'s' if left != 1 else ''}.")
-
-
-def _reject_constant(name):
-    raise ValueError(f"{name} is not allowed")
-
-
-def clean_events(raw: str | None) -> dict:
-    """The client's playback record, size-capped; anything unusable is recorded as such, never fatal."""
-    if not raw:
-        return {"received": False}
-    if len(raw) > 4 * MAX_EVENTS_BYTES:
-        return {"invalid": "too large", "bytes": len(raw)}
-    if "\\u0000" in raw or "\x00" in raw:  # PostgreSQL's jsonb cannot store NUL
-        return {"invalid": "contains NUL", "bytes": len(raw)}
-    try:
-        data = json.loads(raw, parse_constant=_reject_constant)
-    except (ValueError, RecursionError):
-        return {"invalid": "not JSON", "bytes": len(raw)}
-    if not isinstance(data, dict):
-        return {"invalid": "not a JSON object", "bytes": len(raw)}
-    out = {k: data[k] for k in ("touched", "input", "played", "log", "log_dropped") if k in data}
-    if isinstance(out.get("log"), list) and len(out["log"]) > MAX_EVENT_LOG:
-        out["log"], out["log_truncated"] = out["log"][:MAX_EVENT_LOG], True
-    if len(json.dumps(out)) > MAX_EVENTS_BYTES:
-        out.pop("log", None)
-        out["log_truncated"] = True
-        if len(json.dumps(out)) > MAX_EVENTS_BYTES:
-            return {"invalid": "too large", "bytes": len(raw)}
-    return out
 
 
 def _distractor_loses(task: Task, ranked: list[int]) -> bool:
@@ -172,6 +139,20 @@ def submit(task: Task, ranking_text: str | None, events_raw: str | None) -> Outc
     if kind == "failed_check":
         message = _after_failed_check(task.assignment, now)
     return Outcome(kind, message=message, seconds=seconds)
+
+
+def stored_outcome(task: Task) -> Outcome:
+    """What an earlier run of this same request stored, told again: the server ran the request a second time
+    after its database connection dropped (backend/dbretry.py), and the first run's write had gone through."""
+    seconds = task.seconds_taken
+    if task.status == Task.Status.ACCEPTED:
+        return Outcome("quiz" if task.purpose == Task.Purpose.QUIZ else "accepted", seconds=seconds)
+    if task.status == Task.Status.REJECTED_TOO_FAST:
+        study = task.assignment.study
+        return Outcome("too_fast", message=too_fast_message(seconds or 0.0, study.min_seconds), seconds=seconds)
+    if task.status == Task.Status.FAILED_ATTENTION and task.purpose == Task.Purpose.ATTENTION:
+        return Outcome("failed_check", seconds=seconds)
+    return Outcome("duplicate")
 
 
 def _after_failed_check(assignment: Assignment, now) -> str:

@@ -3,6 +3,13 @@ the completion page, and the researchers' "preview as a rater" (which stores not
 
 The rules live in backend/raters/ (pool, assignments, submission, qualification); these views only translate
 between HTTP and them.
+
+One task costs two requests: its page (GET) and the submission (POST), whose answer already names the next
+task (the redirect, or `next` in the JSON answer), chosen in the same request. Each request looks the study
+up once and the rater's task and assignment together (one query), and hands both down instead of fetching
+them again; tests/backend/raters/test_query_counts.py pins the number of queries. Every view here may run
+twice (a submission is counted once per task, a task handed out once per rater), so a request whose
+database connection dropped is run again (`@idempotent`, backend/dbretry.py).
 """
 import math
 
@@ -12,6 +19,7 @@ from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_POST
 
+from backend.dbretry import idempotent
 from backend.raters import assignments, pool, providers, qualification, submission
 from backend.raters.models import Assignment, Task
 from backend.raters.ranking import RankingError, example, parse_ranking
@@ -46,14 +54,25 @@ def _assignment(request, study: Study) -> Assignment | None:
     ident = providers.stored_identity(request, study)
     if ident is None:
         return None
-    return (Assignment.objects.select_related("rater", "study")
-            .filter(study=study, rater__provider=ident.provider, rater__external_id=ident.external_id).first())
+    assignment = (Assignment.objects.select_related("rater")
+                  .filter(study=study, rater__provider=ident.provider, rater__external_id=ident.external_id).first())
+    if assignment is not None:
+        assignment.study = study  # the request's study, not fetched again
+    return assignment
 
 
 def _where_next(assignment: Assignment):
     if assignment.status == Assignment.Status.ACTIVE and assignment.consented_at:
         return redirect("raters:next", slug=assignment.study.slug)
     return redirect("raters:done", slug=assignment.study.slug)
+
+
+def _next_url(assignment: Assignment, study: Study) -> str:
+    """The page after a submission, chosen now: the next task's page, else the completion page."""
+    task = assignments.current_task(assignment, study=study)
+    if task is None:
+        return reverse("raters:done", args=[study.slug])
+    return reverse("raters:task", args=[study.slug, task.pk])
 
 
 def rules(study: Study) -> list[tuple[str, str]]:
@@ -114,6 +133,7 @@ def rules(study: Study) -> list[tuple[str, str]]:
     return out
 
 
+@idempotent
 def start(request, slug):
     study = _study(slug)
     if study is None:
@@ -140,6 +160,7 @@ def start(request, slug):
     return render(request, "raters/start.html", context)
 
 
+@idempotent
 @require_POST
 def consent(request, slug):
     study = _study(slug)
@@ -160,6 +181,7 @@ def consent(request, slug):
     return _where_next(assignments.start_assignment(study, ident, consent=choice == "agree"))
 
 
+@idempotent
 def next_task(request, slug):
     study = _study(slug)
     if study is None:
@@ -167,7 +189,7 @@ def next_task(request, slug):
     assignment = _assignment(request, study)
     if assignment is None:
         return redirect("raters:start", slug=slug)
-    task = assignments.current_task(assignment)
+    task = assignments.current_task(assignment, study=study)
     if task is None:
         return redirect("raters:done", slug=slug)
     return redirect("raters:task", slug=slug, task_id=task.pk)
@@ -186,45 +208,69 @@ def _task_page(request, study, task, *, progress, problems=(), value="", status=
     }, status=status)
 
 
+@idempotent
 def task(request, slug, task_id):
     if request.method not in {"GET", "POST"}:
         return HttpResponseNotAllowed(["GET", "POST"])
     study = _study(slug)
     if study is None:
         return _no_study(request)
-    task = (Task.objects.select_related("assignment__rater", "assignment__study", "item__motion")
-            .filter(pk=task_id, assignment__study=study).first())
+    task = _my_task(request, study, task_id)
     if task is None:
-        return _problem(request, 404, "No such task",
-                        f"There is no task {task_id} in this study; nothing was stored. Use the study link to continue.", study)
-    mine = _assignment(request, study)
-    if mine is None or task.assignment_id != mine.pk:
+        if not Task.objects.filter(pk=task_id, assignment__study=study).exists():
+            return _problem(request, 404, "No such task",
+                            f"There is no task {task_id} in this study; nothing was stored. Use the study link to continue.",
+                            study)
         return _problem(request, 403, "This task is not yours",
                         "This task belongs to another rater, so it cannot be shown or answered here; nothing was stored. "
                         "Use the study link to continue with your own tasks.", study)
+    mine = task.assignment
     if task.status != Task.Status.PENDING or mine.status != Assignment.Status.ACTIVE:
         expired = task.status == Task.Status.ABANDONED and mine.status == Assignment.Status.ACTIVE
         message = "That task had expired and went to another rater; here is a new one." if expired else ""
+        if request.method == "POST":  # e.g. the same answer posted twice: counted once
+            if getattr(request, "db_retried", False) and not expired:  # this request's first run stored it
+                outcome = submission.stored_outcome(task)
+            else:
+                outcome = submission.Outcome("expired" if expired else "duplicate", message=message)
+            return _after_submission(request, study, mine, outcome)
         if message and _shows_messages(request):
             messages.warning(request, message)
-        if request.method == "POST":  # e.g. the same answer posted twice: counted once
-            outcome = submission.Outcome("expired" if expired else "duplicate", message=message)
-            return _outcome_response(request, slug, outcome, _where_next(mine))
         return _where_next(mine)
 
     if request.method == "POST":
         outcome = submission.submit(task, request.POST.get("ranking"), request.POST.get("events"))
         if outcome.kind in REFUSED:
-            task.refresh_from_db()
+            task.refresh_from_db(fields=["first_served_at"])  # the page's countdown
             page = _task_page(request, study, task, progress=assignments.progress(task), problems=outcome.problems,
                               value=request.POST.get("ranking", "")[:200], status=400)
             return _outcome_response(request, slug, outcome, page)
-        if outcome.message and _shows_messages(request):
-            messages.warning(request, outcome.message)
-        return _outcome_response(request, slug, outcome, redirect("raters:next", slug=slug))
+        return _after_submission(request, study, mine, outcome)
 
     assignments.serve(task)
     return _task_page(request, study, task, progress=assignments.progress(task))
+
+
+def _my_task(request, study: Study, task_id: int) -> Task | None:
+    """The task, with its assignment and rater, when it belongs to this browser's rater (one query)."""
+    ident = providers.stored_identity(request, study)
+    if ident is None:
+        return None
+    task = (Task.objects.select_related("assignment__rater", "item__motion")
+            .filter(pk=task_id, assignment__study=study, assignment__rater__provider=ident.provider,
+                    assignment__rater__external_id=ident.external_id).first())
+    if task is not None:
+        task.assignment.study = study  # the request's study, not fetched again
+    return task
+
+
+def _after_submission(request, study: Study, assignment: Assignment, outcome):
+    """The answer to a submission that was not refused: the next task's page, chosen in this request."""
+    if outcome.message and _shows_messages(request):
+        messages.warning(request, outcome.message)
+    assignment.study = study
+    where = _next_url(assignment, study)
+    return _outcome_response(request, study.slug, outcome, redirect(where), where)
 
 
 # A script or API client cannot read a refusal from a 302: every answer to a POST says what happened in
@@ -246,10 +292,12 @@ def _shows_messages(request) -> bool:
     return not _wants_json(request) or request.headers.get("X-Ranking-Widget") == "1"
 
 
-def _outcome_response(request, slug, outcome, browser_response):
+def _outcome_response(request, slug, outcome, browser_response, where: str | None = None):
+    """`where`: the page to open next (the next task's, or the completion page); /next/ after a refusal."""
     if _wants_json(request):
         body = {"outcome": outcome.kind, "stored": outcome.stored, "counted": outcome.kind == "accepted",
-                "message": outcome.message, "problems": outcome.problems, "next": reverse("raters:next", args=[slug])}
+                "message": outcome.message, "problems": outcome.problems,
+                "next": where or reverse("raters:next", args=[slug])}
         if outcome.wait_seconds is not None:  # "wait": how long until the submission counts
             body["wait_seconds"] = round(outcome.wait_seconds, 3)
         response = JsonResponse(body, status=OUTCOME_STATUS[outcome.kind])
@@ -259,6 +307,7 @@ def _outcome_response(request, slug, outcome, browser_response):
     return response
 
 
+@idempotent
 def done(request, slug):
     study = _study(slug)
     if study is None:

@@ -7,6 +7,7 @@ The generation side (model worker killed mid-batch) is tests/integration/test_ge
 import json
 import os
 import random
+import re
 import signal
 import time
 
@@ -53,9 +54,10 @@ def test_database_connections_dropped_while_raters_submit(stack):
     raters, _ = play(stack, "fault-db", lambda rs: while_running(
         rs, 0.4, lambda: dropped.append(stack.terminate_db_connections()), times=12))
     assert sum(dropped) > 0  # connections really were cut
-    # A request that did fail showed the site's own error page, never Django's bare "Server Error (500)".
-    for page in (p for r in raters for p in r.error_pages):
-        assert "Something went wrong on our side" in page, page[:300]
+    # No rater saw an error page: a request whose connection was cut ran once more on a fresh one
+    # (backend/dbretry.py). (A reset TCP connection is the rater's to retry; gunicorn is not at fault.)
+    server_errors = [e for r in raters for e in r.errors if re.search(r": 5\d\d$", e)]
+    assert server_errors == [], (server_errors, [p[:300] for r in raters for p in r.error_pages][:3])
 
 
 def test_gunicorn_worker_killed_mid_request(stack):

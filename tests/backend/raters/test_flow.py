@@ -4,13 +4,16 @@ Longer than ~400 lines on purpose: one test per server-side rule, all driving th
 """
 import json
 import re
+from types import SimpleNamespace
 
 import pytest
 from django.test import Client
 
 from backend.raters import clock, pool, submission
 from backend.raters.models import Assignment, Rater, Task
+from backend.studies import playback_rules
 from backend.studies.models import Study, System
+from backend.studies.playback_rules import MAX_EVENT_LOG, MAX_EVENTS_BYTES
 
 from .helpers import SYSTEM_NAMES, answer, gt_first, join, live_study, next_task
 
@@ -233,7 +236,7 @@ def test_first_served_is_set_by_the_server_not_the_post(client):
     url = client.get("/r/s1/next/")["Location"]
     clock.advance(60)
     client.post(url, {"ranking": "0,1,2,3,4,5"})
-    assert Task.objects.get().status == Task.Status.REJECTED_TOO_FAST
+    assert Task.objects.get(pk=int(url.rstrip("/").split("/")[-1])).status == Task.Status.REJECTED_TOO_FAST
 
 
 # ---------------------------------------------------------------- distinct raters, pool, counterbalancing
@@ -379,11 +382,29 @@ def test_event_log_is_capped(client):
     study = live_study()
     join(client, study)
     task = next_task(client, study)
-    events = {"touched": True, "log": [{"t": i, "type": "play", "pad": "x" * 100} for i in range(1000)], "junk": "dropped"}
+    events = {"touched": True, "log": [{"t": i, "type": "play"} for i in range(1000)], "junk": "dropped"}
+    assert len(json.dumps(events)) < MAX_EVENTS_BYTES  # more entries than kept, within the size limit
     answer(client, task, "0,1,2,3,4,5", events=json.dumps(events))
     task.refresh_from_db()
-    assert len(json.dumps(task.events)) <= submission.MAX_EVENTS_BYTES
+    assert len(json.dumps(task.events)) <= MAX_EVENTS_BYTES
     assert "junk" not in task.events and task.events["touched"] is True and task.events["log_truncated"]
+    assert len(task.events["log"]) == MAX_EVENT_LOG
+
+
+def test_oversized_event_record_is_stored_as_such_and_parsed_once(client, monkeypatch):
+    """One parse, one limit: a record over MAX_EVENTS_BYTES is not parsed; the ranking still counts."""
+    study = live_study()
+    join(client, study)
+    task = next_task(client, study)
+    calls = []
+    counting = SimpleNamespace(loads=lambda *a, **k: calls.append(1) or json.loads(*a, **k), dumps=json.dumps)
+    monkeypatch.setattr(playback_rules, "json", counting)
+    answer(client, task, "0,1,2,3,4,5", events=json.dumps({"touched": True}))
+    assert len(calls) == 1  # parsed once per submission
+    task = next_task(client, study)
+    answer(client, task, "0,1,2,3,4,5", events=json.dumps({"log": ["x" * 100] * 700}))
+    task.refresh_from_db()
+    assert task.status == Task.Status.ACCEPTED and task.events["invalid"] == "too large"
 
 
 # ---------------------------------------------------------------- completion
@@ -416,8 +437,12 @@ def test_inhouse_study_without_a_code_gives_each_assignment_its_own(client):
 def test_closing_the_study_ends_assignments_at_the_next_task(client):
     study = live_study(items_per_assignment=3)
     join(client, study)
-    answer(client, next_task(client, study))
+    answer(client, next_task(client, study))  # its answer handed out the next task, as opening it would
     Study.objects.filter(pk=study.pk).update(status=Study.Status.CLOSED)
+    handed = next_task(client, study)
+    assert handed is not None and handed.status == Task.Status.PENDING
+    answer(client, handed, "bad")  # refused: nothing stored; the rater leaves it
+    Task.objects.filter(pk=handed.pk).update(status=Task.Status.ABANDONED)
     assert next_task(client, study) is None
     assert Assignment.objects.get().status == Assignment.Status.COMPLETED
     assert Task.objects.filter(status=Task.Status.ACCEPTED).count() == 1

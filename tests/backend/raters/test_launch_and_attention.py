@@ -177,4 +177,5 @@ def test_too_fast_check_is_too_fast_not_failed(client):
         answer(client, t)
     answer(client, t, gt_last(t), wait=2)
     assert Task.objects.get(pk=t.pk).status == Task.Status.REJECTED_TOO_FAST
-    assert Assignment.objects.get().status == Assignment.Status.ACTIVE
+    # Not ended by a failed check (the answer chose the next task: the assignment may be complete already).
+    assert Assignment.objects.get().status in {Assignment.Status.ACTIVE, Assignment.Status.COMPLETED}

@@ -1,6 +1,8 @@
 """A script or API client can tell a refused submission from a counted one without parsing a 302: every
 answer to a task POST carries X-Submission-Outcome, and Accept: application/json gets the outcome as the
 status code. The browser flow (redirect plus message) is unchanged."""
+import re
+
 import pytest
 
 from backend.raters import clock
@@ -22,8 +24,10 @@ def test_browser_keeps_the_redirect_and_gets_the_header(client):
     join(client, study)
     task = next_task(client, study)
     response = post(client, task, gt_first(task), wait=1)
-    assert response.status_code == 302 and response["Location"] == "/r/s1/next/"
+    # The answer names the next task, chosen in the same request (no hop through /next/).
+    assert response.status_code == 302 and re.fullmatch(r"/r/s1/task/\d+/", response["Location"])
     assert response["X-Submission-Outcome"] == "too_fast"
+    assert next_task(client, study).pk == int(response["Location"].split("/")[-2])
     task = next_task(client, study)
     response = post(client, task, gt_first(task), wait=25)
     assert response.status_code == 302 and response["X-Submission-Outcome"] == "accepted"
@@ -37,7 +41,7 @@ def test_json_client_reads_too_fast_accepted_duplicate_and_invalid_from_the_stat
     assert too_fast.status_code == 422
     body = too_fast.json()
     assert body["outcome"] == "too_fast" and body["counted"] is False and body["stored"] is True
-    assert "20 seconds" in body["message"] and body["next"] == "/r/s1/next/"
+    assert "20 seconds" in body["message"] and re.fullmatch(r"/r/s1/task/\d+/", body["next"])
     assert Task.objects.get(pk=task.pk).status == Task.Status.REJECTED_TOO_FAST
 
     task = next_task(client, study)

@@ -93,8 +93,9 @@ def test_the_widget_gets_json_and_the_next_page_still_tells_the_rater(client):
     assert "1 is listed twice." in refused.json()["problems"]
     clock.advance(5)
     response = client.post(f"/r/s1/task/{task.pk}/", {"ranking": "0,1,2,3,4,5"}, **WIDGET)
-    assert response.status_code == 422 and response.json()["next"] == "/r/s1/next/"
-    page = client.get("/r/s1/next/", follow=True).content.decode()
+    nxt = response.json()["next"]
+    assert response.status_code == 422 and re.fullmatch(r"/r/s1/task/\d+/", nxt)  # the next task, chosen already
+    page = client.get(nxt, follow=True).content.decode()
     assert "you submitted it 5 seconds after the task was first shown" in page
 
 

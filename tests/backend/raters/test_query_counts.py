@@ -1,0 +1,81 @@
+"""The rater round trip's cost, pinned: queries per request on the task page, /next/ and a submission, and
+two requests per task (the submission's answer names the next task, chosen in the same request).
+
+The numbers are upper bounds on what the views issue today (PostgreSQL and SQLite alike: savepoints and
+row locks are statements on both); a change that adds a query per request fails here and says where."""
+import re
+
+import pytest
+from django.db import connection
+from django.test.utils import CaptureQueriesContext
+
+from backend.raters import clock, pool
+from backend.raters.models import Task
+
+from .helpers import gt_first, join, live_study
+
+pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
+
+TASK_PAGE = 6  # study, session, the rater's task with assignment and rater, first served, progress, candidates
+NEXT_PENDING = 7  # study, session, assignment, its lock (savepoint, SELECT … FOR UPDATE, release), the pending task
+NEXT_NEW = 18  # … plus choosing and claiming an item and inserting the task (backend/raters/pool.py)
+SUBMIT = 23  # study, session, task, the UPDATE, then the next task as /next/ would choose it
+
+
+def _task_id(url: str) -> int:
+    return int(url.rstrip("/").split("/")[-1])
+
+
+@pytest.fixture
+def rater(client):
+    study = live_study(n_items=6, items_per_assignment=3, min_seconds=1)
+    join(client, study)
+    pool.expire_due(study)  # expiry runs at most once per interval: not in the counts below
+    return client
+
+
+def test_task_page_next_and_submission_query_counts(rater, django_assert_max_num_queries):
+    with django_assert_max_num_queries(NEXT_NEW):
+        url = rater.get("/r/s1/next/")["Location"]
+    with django_assert_max_num_queries(NEXT_PENDING):  # a reload of /next/ finds the same task
+        assert rater.get("/r/s1/next/")["Location"] == url
+    with django_assert_max_num_queries(TASK_PAGE):
+        assert rater.get(url).status_code == 200
+    with django_assert_max_num_queries(TASK_PAGE):  # a reload keeps the first-served time
+        assert rater.get(url).status_code == 200
+    ranking = gt_first(Task.objects.get(pk=_task_id(url)))
+    clock.advance(5)
+    with django_assert_max_num_queries(SUBMIT):
+        response = rater.post(url, {"ranking": ranking, "events": '{"touched": true}'})
+    assert response["X-Submission-Outcome"] == "accepted"
+    assert re.fullmatch(r"/r/s1/task/\d+/", response["Location"]) and response["Location"] != url
+
+
+def test_a_task_costs_two_requests(rater):
+    """Page, submission, page, submission…: no hop through /next/ between tasks, and the last answer opens the
+    completion page."""
+    url = rater.get("/r/s1/next/")["Location"]
+    seen = []
+    with CaptureQueriesContext(connection) as queries:
+        while "/task/" in url:
+            page = rater.get(url)
+            assert page.status_code == 200
+            seen.append(_task_id(url))
+            ranking = gt_first(Task.objects.get(pk=seen[-1]))
+            clock.advance(5)
+            response = rater.post(url, {"ranking": ranking, "events": ""})
+            assert response.status_code == 302 and response["X-Submission-Outcome"] == "accepted"
+            url = response["Location"]
+    assert url == "/r/s1/done/" and len(seen) == 3
+    assert Task.objects.filter(pk__in=seen, status=Task.Status.ACCEPTED).count() == 3
+    assert len(queries) <= 3 * (TASK_PAGE + 1 + SUBMIT)  # + the test's own lookup of each task
+
+
+def test_widget_json_answer_names_the_next_task(rater):
+    url = rater.get("/r/s1/next/")["Location"]
+    rater.get(url)
+    clock.advance(5)
+    ranking = gt_first(Task.objects.get(pk=_task_id(url)))
+    body = rater.post(url, {"ranking": ranking}, HTTP_ACCEPT="application/json", HTTP_X_RANKING_WIDGET="1").json()
+    assert body["outcome"] == "accepted" and re.fullmatch(r"/r/s1/task/\d+/", body["next"])
+    assert Task.objects.get(pk=_task_id(body["next"])).status == Task.Status.PENDING
