@@ -3,6 +3,7 @@ machine (loopback only), then what they were told against what the database hold
 
     .venv/bin/python bench/load.py                      # 200 raters, 4 tasks each, 3 ratings per item
     .venv/bin/python bench/load.py --raters 50 --workers 2 --threads 8
+    .venv/bin/python bench/load.py --baseline-rev a06b19e   # the same load on an older commit's code first
 
 Each rater opens the Prolific-style link, consents, and for each task loads the page, holds it for the
 study's minimum time (1 s, real waiting) and posts a ranking, then opens the completion page. Bounded: at
@@ -17,6 +18,7 @@ import math
 import os
 import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -74,6 +76,29 @@ def show(name: str, r: dict):
           f"submissions/s; the load generator itself used {cpu['load generator']:.1f} ms per task on the same cores")
 
 
+def run_rev(args, hold: float) -> dict:
+    """The same load against `args.baseline_rev`'s code: a detached git worktree (with this tree's built
+    frontend), its own stack and database; this bench's raters and counting."""
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory(prefix="motioneval-load-rev-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), args.baseline_rev], cwd=root, check=True,
+                       capture_output=True)
+        try:
+            built = root / "backend" / "static" / "frontend"
+            if built.exists() and not (tree / "backend" / "static" / "frontend").exists():
+                (tree / "backend" / "static" / "frontend").symlink_to(built)
+            stack = Stack(Path(tmp) / "stack", workers=args.workers, threads=args.threads, root=tree).start()
+            try:
+                play(stack, "load-warm", 1, args.tasks, args.k, 1.05, args.max_seconds, 1)  # the workers' first requests
+                return play(stack, "load", args.raters, args.tasks, args.k, hold, args.max_seconds, args.min_seconds,
+                            args.ramp, args.jitter)
+            finally:
+                stack.stop()
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=root, check=False, capture_output=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--raters", type=int, default=200)
@@ -87,8 +112,12 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=4, help="threads per gunicorn worker (scripts/run.sh: 4)")
     ap.add_argument("--max-seconds", type=float, default=300)
     ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--baseline-rev", help="also run the same load on this commit's code (a git worktree), before this tree's")
     args = ap.parse_args()
     hold = args.hold if args.hold is not None else args.min_seconds + 0.05
+    before = None
+    if args.baseline_rev:
+        before = run_rev(args, hold)
     with tempfile.TemporaryDirectory(prefix="motioneval-load-") as tmp:
         stack = Stack(Path(tmp), workers=args.workers, threads=args.threads).start()
         try:
@@ -103,6 +132,13 @@ def main() -> int:
             run = play(stack, "load", args.raters, args.tasks, args.k, hold, args.max_seconds, args.min_seconds, args.ramp,
                        args.jitter)
             show("load", run)
+            if before:
+                show(f"load on {args.baseline_rev} (run first)", before)
+                cpu_b = before["cpu_ms"]["gunicorn"] + before["cpu_ms"]["postgres"]
+                cpu_a = run["cpu_ms"]["gunicorn"] + run["cpu_ms"]["postgres"]
+                print(f"this tree vs {args.baseline_rev}: server CPU per task {cpu_a:.1f} vs {cpu_b:.1f} ms ({cpu_b / cpu_a:.2f}x), "
+                      f"{run['per_s']:.1f} vs {before['per_s']:.1f} submissions/s, requests per task "
+                      f"{run['requests_per_task']:.2f} vs {before['requests_per_task']:.2f}")
             if base:
                 print(f"ratio p95(load) / p50(single rater): {run['p95'] / base['p50']:.1f}x")
             ok = run["lost"] == 0 and run["unacknowledged"] == 0 and run["over_filled_items"] == 0 and \

@@ -76,15 +76,16 @@ class Stack:
     """Redis + PostgreSQL database + web-queue worker + gunicorn, all on 127.0.0.1, stopped by stop()."""
 
     def __init__(self, workdir: Path, workers: int = 2, threads: int = 4, web_worker: bool = True,
-                 models_worker: bool = False):
+                 models_worker: bool = False, root: Path = ROOT):
         self.workdir = Path(workdir)
+        self.root = Path(root)  # the tree whose code runs (bench/load.py --baseline-rev: an older checkout)
         self.workers, self.threads, self.web_worker, self.models_worker = workers, threads, web_worker, models_worker
         self.db = f"motioneval_load_{os.getpid()}_{secrets.token_hex(3)}"
         self.db_url = PG_ADMIN.rsplit("/", 1)[0] + "/" + self.db
         self.port = free_port()
         self.redis_port = free_port()
         self.procs: dict[str, subprocess.Popen] = {}
-        self.env = {**os.environ, "PYTHONPATH": str(ROOT), "DJANGO_SETTINGS_MODULE": "backend.settings_production",
+        self.env = {**os.environ, "PYTHONPATH": str(self.root), "DJANGO_SETTINGS_MODULE": "backend.settings_production",
                     "SECRET_KEY": secrets.token_urlsafe(50), "ALLOWED_HOSTS": "127.0.0.1,localhost", "MOTIONEVAL_HTTPS": "0",
                     "DATABASE_URL": self.db_url, "REDIS_URL": f"redis://127.0.0.1:{self.redis_port}/0",
                     "CELERY_RESULT_BACKEND": f"redis://127.0.0.1:{self.redis_port}/0",
@@ -102,12 +103,12 @@ class Stack:
 
     def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
         log = open(self.workdir / f"{name}.log", "ab")  # noqa: SIM115 - kept open for the process's lifetime
-        proc = subprocess.Popen(args, cwd=ROOT, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(args, cwd=self.root, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         self.procs[name] = proc
         return proc
 
     def manage(self, *args: str) -> str:
-        out = subprocess.run([sys.executable, "manage.py", *args], cwd=ROOT, env=self.env, capture_output=True, text=True,
+        out = subprocess.run([sys.executable, "manage.py", *args], cwd=self.root, env=self.env, capture_output=True, text=True,
                              timeout=300, check=False)
         if out.returncode:
             raise RuntimeError(f"manage.py {' '.join(args)} failed: {out.stderr[-2000:]}")
