@@ -10,7 +10,8 @@ joints and serves them as ``.mclip``. Contract (every result may also carry ``"e
   ``{"checkpoint", "texts": [{"text", "words": [...], "unknown": [...], "dropped": int, "error": str,
   "motions": [{"joints": <wire array, int16 mm>, "fps", "skeleton", "n_frames"}]}]}``
 ``demo.describe(joints_path, checkpoint, n_samples, seed, top_k, temperature)`` →
-  ``{"checkpoint", "beam": str, "samples": [str], "cropped_to": int | None}``
+  ``{"checkpoint", "beam": str, "samples": [str], "raw_beam": str, "raw_samples": [str], "cropped_to": int | None}``
+  (``beam`` / ``samples`` realised as inflected English, worker/tm2t/realise.py; ``raw_*`` the model's own words)
 ``demo.token_gallery(checkpoint, corpus_clips, corpus_seed)`` →
   ``{"n_codes", "unit", "fps", "segments": <wire array (n_codes·unit, J, 3)>, "usage": [int], "corpus_clips"}``
 Which checkpoints a worker has comes from the service's ``worker.checkpoints``.
@@ -98,12 +99,13 @@ def describe(self, joints_path: str, checkpoint: str = "demo/m2t", n_samples: in
         joints, cropped = joints[:most], most
     clips = [{"request_id": "0", "joints": encode_joints(joints)}]
     _progress(self, 1, 2, "beam search")
-    beam = model_batches.describe(checkpoint=checkpoint, clips=clips, method="beam")["items"][0]
+    beam = model_batches.describe(checkpoint=checkpoint, clips=clips, method="beam", realise=True)["items"][0]
     if beam["error"]:
         raise ValueError(beam["error"])
     samples = model_batches.describe(checkpoint=checkpoint, clips=clips, method="sample", n_samples=n_samples,
-                                     top_k=top_k, temperature=temperature, seed=seed)["items"][0]
-    return {"checkpoint": checkpoint, "beam": beam["caption"], "samples": samples["captions"], "cropped_to": cropped}
+                                     top_k=top_k, temperature=temperature, seed=seed, realise=True)["items"][0]
+    return {"checkpoint": checkpoint, "beam": beam["caption"], "samples": samples["captions"],
+            "raw_beam": beam["raw_caption"], "raw_samples": samples["raw_captions"], "cropped_to": cropped}
 
 
 @app.task(name="demo.token_gallery", bind=True)

@@ -127,7 +127,10 @@ def _clip_array(clip, k: int):
 
 def describe(*, checkpoint: str, clips, method: str = "beam", beam_size: int = 2, top_k: int = 3,
              temperature: float = 1.0, seed: int | None = None, max_len: int = 30, n_samples: int = 1,
-             progress: Progress | None = None, worker: str = "") -> dict:
+             realise: bool = False, progress: Progress | None = None, worker: str = "") -> dict:
+    """Captions of a batch of clips. Each item has the model's own words (``raw_caption``, ``raw_captions``) and
+    ``caption`` / ``captions``: the same words, realised as inflected English (worker/tm2t/realise.py) when
+    ``realise``, else the model's words."""
     from worker.tm2t import api
 
     if not isinstance(clips, list) or len(clips) > MAX_BATCH:
@@ -141,6 +144,8 @@ def describe(*, checkpoint: str, clips, method: str = "beam", beam_size: int = 2
     if n_samples > 1 and method != "sample":
         raise RequestError(f"n_samples > 1 needs method 'sample' ({method} gives the same caption every time)")
     temperature = _number("temperature", temperature, 0)
+    if not isinstance(realise, bool):
+        raise RequestError(f"realise must be true or false; got {realise!r}")
     ids = _request_ids([c.get("request_id") if isinstance(c, dict) else None for c in clips], len(clips))
     t0 = time.perf_counter()
     api.pipeline(checkpoint, "motion2text")
@@ -182,9 +187,13 @@ def describe(*, checkpoint: str, clips, method: str = "beam", beam_size: int = 2
                 errors[i] = error or "the model ended the caption before its first word"
     result = {"task": "worker.describe", "checkpoint": checkpoint, "items": [], "model_seconds": 0.0,
               "worker": worker}
+    if realise:
+        from worker.tm2t.realise import realise as realise_caption
     for rid, caps, error in zip(ids, captions, errors):
-        result["items"].append({"request_id": rid, "caption": caps[0] if caps else None, "captions": caps,
-                                "error": None if caps else error})
+        shown = [realise_caption(c) for c in caps] if realise else list(caps)
+        result["items"].append({"request_id": rid, "caption": shown[0] if shown else None, "captions": shown,
+                                "raw_caption": caps[0] if caps else None, "raw_captions": caps,
+                                "realised": bool(realise), "error": None if caps else error})
     result["model_seconds"] = round(time.perf_counter() - t0, 4)
     return result
 

@@ -126,10 +126,12 @@ def generate(self, checkpoint: str, texts: list, request_ids: list | None = None
 
 @app.task(name="worker.describe", bind=True)
 def describe(self, checkpoint: str, clips: list, method: str = "beam", beam_size: int = 2, top_k: int = 3,
-             temperature: float = 1.0, seed: int | None = None, max_len: int = 30, n_samples: int = 1) -> dict:
-    """Motion → text for a batch of clips (inline arrays or media paths); one caption per clip."""
+             temperature: float = 1.0, seed: int | None = None, max_len: int = 30, n_samples: int = 1,
+             realise: bool = False) -> dict:
+    """Motion → text for a batch of clips (inline arrays or media paths); one caption per clip, with the model's
+    own words as raw_caption (caption is their realised form when `realise`)."""
     from worker import model_batches
 
     return _run(self, model_batches.describe, checkpoint=checkpoint, clips=clips, method=method,
                 beam_size=beam_size, top_k=top_k, temperature=temperature, seed=seed, max_len=max_len,
-                n_samples=n_samples)
+                n_samples=n_samples, realise=realise)

@@ -49,7 +49,10 @@ def request_json(req: DemoRequest, progress: dict | None = None) -> dict:
     if req.kind == DemoRequest.Kind.DESCRIBE:
         out["source"] = clip_json(req.source) if req.source else None
         if req.status == DemoRequest.Status.DONE:
-            out["captions"] = {"beam": req.result.get("beam", ""), "samples": req.result.get("samples", [])}
+            beam, samples = req.result.get("beam", ""), req.result.get("samples", [])
+            # the realised captions, and the model's own words (a result stored before realisation has only those)
+            out["captions"] = {"beam": beam, "samples": samples, "raw_beam": req.result.get("raw_beam", beam),
+                               "raw_samples": req.result.get("raw_samples", samples)}
             if req.result.get("cropped_to"):
                 out["notices"].append(f"The motion is longer than the model reads; only its first "
                                       f"{req.result['cropped_to']} frames were described.")

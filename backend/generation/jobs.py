@@ -92,6 +92,8 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
     params = dict(system.decoding)
     if system.generator == System.Generator.TEXT2MOTION or params.get("method") == "sample":
         params.setdefault("seed", int(study.seed) % 2 ** 31)
+    if system.generator == System.Generator.MOTION2TEXT:  # the study's choice, kept with the job
+        params["realise"] = bool(study.realise_model_captions)
     with transaction.atomic():
         job = GenerationJob.objects.create(requested_by=user, study=study, system=system,
                                            task_name=TASK_FOR[system.generator], checkpoint=system.checkpoint,

@@ -73,9 +73,11 @@ def store(batch_id: int, result: dict) -> dict:
                 n += 1
                 if job.task_name == "worker.describe":
                     caption = str(entry.get("caption") or "").strip()
+                    raw = str(entry.get("raw_caption") or "").strip()  # the model's words, beside a realised caption
                     if int(rid) in items and int(rid) not in have:
                         have.add(int(rid))
-                        new.append(Candidate(item=items[int(rid)], system=job.system, text=caption))
+                        new.append(Candidate(item=items[int(rid)], system=job.system, text=caption,
+                                             raw_text=raw if raw and entry.get("realised") else ""))
                     continue
                 try:  # a motion that is not a plausible clip is that item's error, not the batch's
                     motions = [validate_joints(decode_joints(m, name=f"motion {k}"), name=f"motion {k}")[0]

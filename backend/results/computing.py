@@ -90,6 +90,16 @@ def compute_payload(sd: StudyData, progress=None) -> dict:
     return payload
 
 
+def candidate_words(study, limit: int = 500) -> list[dict]:
+    """Model captions realised at generation, with the model's own words (Candidate.raw_text), for the page."""
+    from backend.studies.models import Candidate
+
+    rows = (Candidate.objects.filter(item__study=study).exclude(raw_text="").select_related("item", "system")
+            .order_by("item_id", "system_id")[:limit])
+    return [{"item": c.item.external_id or str(c.item_id), "system": c.system.name, "text": c.text,
+             "raw_text": c.raw_text} for c in rows]
+
+
 def run_and_store(result: AggregateResult, sd: StudyData, progress=None) -> AggregateResult:
     """Compute, render the figures and store them in `result` (status done, or failed with the error)."""
     t0 = time.perf_counter()
@@ -98,6 +108,10 @@ def run_and_store(result: AggregateResult, sd: StudyData, progress=None) -> Aggr
     try:
         payload = compute_payload(sd, progress=progress)
         result.figures = render_all(payload)
+        from .views import page_data  # here: the views import this module
+
+        # what the page shows, beside its figures: its first load then renders stored rows (issue 18, point 13)
+        payload["page"] = page_data(payload, candidate_words(sd.study))
         result.payload = payload
         result.status = AggregateResult.Status.DONE
         result.error = ""

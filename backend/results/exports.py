@@ -286,7 +286,7 @@ STUDY_FIELDS = ["slug", "title", "kind", "status", "instructions", "consent_text
                 "ratings_per_item", "items_per_assignment", "min_seconds", "require_full_playback",
                 "assignment_timeout_minutes", "requires_qualification", "quiz_size", "quiz_pass_fraction",
                 "qualify_min_approval_rate", "qualify_min_approved_tasks", "attention_check_rate", "max_failed_checks",
-                "provider", "seed"]
+                "provider", "seed", "realise_model_captions"]
 
 
 def _clip(c):
@@ -315,7 +315,8 @@ def snapshot(study, params: dict | None = None) -> dict:
                    "check_kind": it.check_kind, "check_source": it.check_source.external_id if it.check_source else None,
                    "motion": _clip(it.motion)} for it in items],
         "candidates": [{"id": c.id, "item": c.item.external_id, "system": c.system.name, "text": c.text,
-                        "motion": _clip(c.motion), "merged_into": c.merged_into_id} for c in cands],
+                        "raw_text": c.raw_text, "motion": _clip(c.motion), "merged_into": c.merged_into_id}
+                       for c in cands],
         "assignments": [{"rater": pseudo[a.id], "provider": a.rater.provider, "status": a.status, "review": a.review}
                         for a in assignments],
         "tasks": [{"id": t.id, "rater": pseudo[t.assignment_id], "item": t.item.external_id, "purpose": t.purpose,
@@ -327,6 +328,15 @@ def snapshot(study, params: dict | None = None) -> dict:
     return {"format": SNAPSHOT_FORMAT, "format_version": 1, "exported_at": _iso(timezone.now()),
             "hash_of": "sha256 of `content` as canonical JSON (sorted keys, separators ',' ':', UTF-8)",
             "sha256": content_hash(content), "content": content}
+
+
+def candidates_csv(study) -> str:
+    """Every candidate: what raters saw (text) and, for a model caption realised at generation
+    (study.realise_model_captions), the model's own words (raw_text; blank when the text is the model's own)."""
+    cands = Candidate.objects.filter(item__study=study).select_related("system", "item", "motion").order_by("id")
+    return _csv(["candidate", "item", "system", "text", "raw_text", "motion_sha256", "merged_into"],
+                ([c.id, c.item.external_id, c.system.name, c.text, c.raw_text, c.motion.sha256 if c.motion else "",
+                  c.merged_into_id or ""] for c in cands))
 
 
 def snapshot_json(study, params=None) -> str:

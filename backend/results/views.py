@@ -49,6 +49,7 @@ FIGURE_TEXT = {
 EXPORTS = {
     "rankings.csv": ("text/csv", "Raw rankings (one row per task, CSV)"),
     "rankings.json": ("application/json", "Raw rankings (JSON)"),
+    "candidates.csv": ("text/csv", "Candidates: the text raters saw and the model's own words (CSV)"),
     "summary.csv": ("text/csv", "Per-system summary with CIs (CSV)"),
     "summary.json": ("application/json", "Per-system summary with CIs and tests (JSON)"),
     "paper_histogram.csv": ("text/csv", "Paper table, rank-histogram style (CSV)"),
@@ -68,7 +69,7 @@ def review_url(study, assignment_id):
     return reverse("review:assignment", kwargs={"slug": study.slug, "pk": assignment_id})
 
 
-def _rater_rows(study, payload):
+def _rater_rows(payload):
     stats = {r["rater"]: r for r in payload.get("raters") or []}
     rows = []
     for r, meta in enumerate(payload.get("raters_meta") or []):
@@ -84,7 +85,7 @@ def _rater_rows(study, payload):
         if att.get("failed"):
             flags.append("failed an attention check")
         rows.append({"index": r, "label": meta["label"], "review": meta["review"], "assignment_id": meta["assignment_id"],
-                     "review_url": review_url(study, meta["assignment_id"]), "accepted": st.get("accepted", 0),
+                     "accepted": st.get("accepted", 0),
                      "excluded": sum(excluded.values()), "excluded_detail": excluded, "pending": st.get("pending", 0),
                      "att_passed": att.get("passed", 0), "att_failed": att.get("failed", 0),
                      "tau": s.get("tau"), "n_tau": s.get("n_tau", 0), "median_seconds": s.get("median_seconds"),
@@ -118,44 +119,64 @@ def build_context(study, result: AggregateResult, sd) -> dict:
         return ctx
     p = result.payload
     ctx["payload"] = p
-    meta = p.get("systems_meta") or []
     ctx["messages_list"] = p.get("messages", [])
     ctx["has_comparison"] = bool(p.get("summary")) and bool(p.get("win"))
-    order = figures._ranked_order(p) if ctx["has_comparison"] else []
-    rows = {r["system"]: r for r in p.get("summary") or []}
-    ctx["summary"] = [{**rows[j], "name": meta[j]["name"], "kind": meta[j]["kind_label"]} for j in order]
-    ctx["never_ranked"] = [p["labels"][j] for j in p.get("never_ranked", []) if j < len(meta)]
+    # The rows and figure list were written by the aggregation (computing.run_and_store) beside the SVGs, so the
+    # first load of a result does no analysis work; a row stored before that has them built here.
+    page = p.get("page") or page_data(p)
+    ctx["summary"] = page["summary"]
+    ctx["never_ranked"] = page["never_ranked"]
     figs = []
-    for name in figures.available(p):
-        title, aggregate, text = FIGURE_TEXT[name]
-        svg = (result.figures or {}).get(name)
+    for f in page["figures"]:
+        svg = (result.figures or {}).get(f["name"])
         if not svg:
             continue
-        figs.append({"name": name, "title": title, "aggregate": aggregate, "text": text, "n": _figure_n(p, name),
-                     "svg": mark_safe(svg),
-                     "svg_url": reverse("results:figure", kwargs={"slug": study.slug, "name": name, "fmt": "svg"}),
-                     "png_url": reverse("results:figure", kwargs={"slug": study.slug, "name": name, "fmt": "png"})})
+        figs.append({**f, "svg": mark_safe(svg),
+                     "svg_url": reverse("results:figure", kwargs={"slug": study.slug, "name": f["name"], "fmt": "svg"}),
+                     "png_url": reverse("results:figure", kwargs={"slug": study.slug, "name": f["name"], "fmt": "png"})})
     ctx["figures"] = figs
-    labels = p["labels"]
-    ctx["wilcoxon"] = [{**t, "a_name": labels[t["a"]], "b_name": labels[t["b"]]} for t in p.get("wilcoxon") or []]
-    fr = p.get("friedman")
-    ctx["friedman"] = fr
+    ctx["wilcoxon"] = page["wilcoxon"]
+    ctx["friedman"] = p.get("friedman")
     ctx["kendall_w"] = p.get("kendall_w")
-    pb = p.get("position_bias")
-    if pb:
-        ctx["position_rows"] = [{"k": k + 1, "first": pb["first_share"][k], "mean_rank": pb["mean_rank"][k]}
-                                for k in range(pb["n_positions"])]
-    ctx["position_bias"] = pb
+    if page["position_rows"] is not None:
+        ctx["position_rows"] = page["position_rows"]
+    ctx["position_bias"] = p.get("position_bias")
+    ctx["candidate_words"] = page.get("candidate_words") or []
     ctx["metric_rows"] = p.get("metrics") or []
     ctx["metric_names"] = sorted(set(MetricScore.objects.filter(study=study).values_list("metric", flat=True)))
-    ctx["raters"] = _rater_rows(study, p)
+    ctx["raters"] = [{**r, "review_url": review_url(study, r["assignment_id"])} for r in page["raters"]]
     ctx["exports"] = [{"name": n, "label": label, "url": reverse("results:export", kwargs={"slug": study.slug, "name": n}),
                        "available": n not in PAYLOAD_EXPORTS or ctx["has_comparison"]}
                       for n, (_, label) in EXPORTS.items()]
     ctx["bootstrap"] = p.get("bootstrap")
     ctx["pl"] = p.get("pl")
-    ctx["rater_aware"] = _rater_aware_context(p, meta)
+    ctx["rater_aware"] = page["rater_aware"]
     return ctx
+
+
+def page_data(p: dict, candidate_words: list | None = None) -> dict:
+    """What the results page shows of an analysis payload, as JSON: the ordered summary rows, the figure list
+    (the SVGs are stored beside it), the test, position and rater rows, the rater-aware tables and the model
+    captions realised from their words. Written by the aggregation (computing.run_and_store) into
+    ``payload["page"]``."""
+    meta = p.get("systems_meta") or []
+    has_comparison = bool(p.get("summary")) and bool(p.get("win"))
+    order = figures._ranked_order(p) if has_comparison else []
+    rows = {r["system"]: r for r in p.get("summary") or []}
+    labels = p.get("labels") or []
+    pb = p.get("position_bias")
+    return {
+        "summary": [{**rows[j], "name": meta[j]["name"], "kind": meta[j]["kind_label"]} for j in order],
+        "never_ranked": [labels[j] for j in p.get("never_ranked", []) if j < len(meta)],
+        "figures": [{"name": name, "title": FIGURE_TEXT[name][0], "aggregate": FIGURE_TEXT[name][1],
+                     "text": FIGURE_TEXT[name][2], "n": _figure_n(p, name)} for name in figures.available(p)],
+        "wilcoxon": [{**t, "a_name": labels[t["a"]], "b_name": labels[t["b"]]} for t in p.get("wilcoxon") or []],
+        "position_rows": [{"k": k + 1, "first": pb["first_share"][k], "mean_rank": pb["mean_rank"][k]}
+                          for k in range(pb["n_positions"])] if pb else None,
+        "raters": _rater_rows(p),
+        "rater_aware": _rater_aware_context(p, meta),
+        "candidate_words": list(candidate_words or []),
+    }
 
 
 def _rater_aware_context(p, meta):
@@ -249,6 +270,8 @@ def export(request, study, name):
         body = exports.rankings_csv(study)
     elif name == "rankings.json":
         body = exports.rankings_json(study)
+    elif name == "candidates.csv":
+        body = exports.candidates_csv(study)
     elif name == "snapshot.json":
         body = exports.snapshot_json(study, computing.analysis_params(study))
     else:

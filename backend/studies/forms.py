@@ -13,7 +13,7 @@ PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}
 # Fields shown in groups on the create/edit page, in tab order.
 FIELDSETS = [
     ("Basics", ["kind", "title", "slug", "instructions", "consent_text"]),
-    ("Design", ["candidates_per_item", "keep_duplicate_candidates", "ratings_per_item", "items_per_assignment",
+    ("Design", ["candidates_per_item", "keep_duplicate_candidates", "realise_model_captions", "ratings_per_item", "items_per_assignment",
                 "min_seconds",
                 "show_submit_countdown", "require_full_playback", "assignment_timeout_minutes", "seed"]),
     ("Qualification (“master” raters)", ["requires_qualification", "quiz_size", "quiz_pass_fraction",
@@ -58,6 +58,7 @@ class StudyForm(forms.ModelForm):
             "qualify_min_approved_tasks": "… over at least this many reviewed tasks",
             "max_failed_checks": "Failed checks that end an assignment",
             "keep_duplicate_candidates": "Keep duplicate candidates apart (raters see the same candidate twice)",
+            "realise_model_captions": "Realise model captions (inflect the models' lemmas; caption studies)",
             "completion_code": "Completion code: completed",
             "code_failed_attention": "Completion code: failed attention check",
             "code_no_consent": "Completion code: no consent",

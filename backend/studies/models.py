@@ -149,6 +149,13 @@ class Study(models.Model):
         default=False, help_text="Show identical candidates of an item (the same caption once normalised, the same "
                                  "motion file) separately. Off (recommended): raters see one of them and its rank is "
                                  "credited to every system that produced it.")
+    # Model captions are lemmas ("a person walk ... four step"): realised at generation (worker/tm2t/realise.py),
+    # each candidate keeping the model's own words in raw_text. Caption studies only.
+    realise_model_captions = models.BooleanField(
+        default=True, help_text="Inflect the built-in models' captions (\"a person walks ... four steps\" for the "
+                                "model's \"a person walk ... four step\") so that raters cannot tell them by their "
+                                "grammar; the model's own words are kept beside them in the exports and results. "
+                                "Applies to captions generated from now on.")
 
     # Qualification ("master"): pass the quiz built from gold items, or an approval record.
     requires_qualification = models.BooleanField(default=False)
@@ -240,6 +247,8 @@ class Candidate(models.Model):
     system = models.ForeignKey(System, on_delete=models.PROTECT, related_name="candidates")
     text = models.TextField(blank=True)
     motion = models.ForeignKey(MotionClip, null=True, blank=True, on_delete=models.PROTECT, related_name="candidates")
+    # A realised model caption's own words (the model's lemmas, study.realise_model_captions); blank otherwise.
+    raw_text = models.TextField(blank=True)
     # Set when this candidate is identical to another candidate of the same item (backend/studies/duplicates.py):
     # raters see only that one, and the rank it gets is credited to this candidate's system too.
     merged_into = models.ForeignKey("self", null=True, blank=True, on_delete=models.SET_NULL, related_name="merged")

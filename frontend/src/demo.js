@@ -114,10 +114,18 @@ function player(motion, label) {
 }
 
 function captionsList(captions) {
+  // The captions as realised English; the model's own words (lemmas) one click away.
+  const rawBeam = captions.raw_beam ?? captions.beam;
+  const rawSamples = captions.raw_samples ?? captions.samples;
   return h("div", { class: "demo-captions" },
     h("p", {}, h("strong", { text: "Beam search: " }), h("span", { class: "caption-beam", text: captions.beam || "(empty caption)" })),
     h("p", { class: "muted", text: "Sampled (top-k 3):" }),
-    h("ol", { class: "caption-samples" }, ...captions.samples.map((c) => h("li", { text: c || "(empty caption)" }))));
+    h("ol", { class: "caption-samples" }, ...captions.samples.map((c) => h("li", { text: c || "(empty caption)" }))),
+    h("details", { class: "caption-raw" },
+      h("summary", { text: "The model's words" }),
+      h("p", { class: "muted", text: "The model's vocabulary is lemmatised; the captions above are its words inflected (verbs agreeing with their subject, plurals after numbers)." }),
+      h("p", {}, h("strong", { text: "Beam search: " }), h("span", { class: "caption-raw-beam", text: rawBeam || "(empty caption)" })),
+      h("ol", { class: "caption-raw-samples" }, ...rawSamples.map((c) => h("li", { text: c || "(empty caption)" })))));
 }
 
 async function describeInto(target, payload, statusBox) {

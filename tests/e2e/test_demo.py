@@ -105,6 +105,9 @@ def test_visitor_generates_describes_and_downloads(page, live_server, demo_backe
     page.get_by_label("Corpus clip (MotionEval-Synth)").select_option(index=1)
     page.get_by_role("button", name="Describe this clip").click()
     expect(page.locator("#m2t-results .caption-beam")).not_to_be_empty(timeout=60_000)
+    raw = page.locator("#m2t-results details.caption-raw")  # the model's own words, one click away
+    raw.locator("summary").click()
+    expect(raw.locator(".caption-raw-beam")).not_to_be_empty()
 
     link = page.locator("#t2m-results .demo-permalink a").get_attribute("href")
     page.goto(f"{base}{link}")
