@@ -9,14 +9,16 @@ backend/raters/views.py). Anything else that had written is left to fail as befo
 
 `RetryDroppedConnectionMiddleware` goes right after the rate limit in settings.MIDDLEWARE, so the retry runs
 the session, CSRF, auth and messages middleware again too (a session save can be what met the cut), and the
-rate limit counts the request once. At most settings.DB_DROPPED_RETRIES more runs (2): one is what a single
-restart needs, the second covers a request cut again while it ran (the fault test drops every connection
-every 0.4 s); a database that stays away still gets the 500 page.
+rate limit counts the request once. At most settings.DB_DROPPED_RETRIES more runs (3), after 50, 100, 200 ms:
+one is what a single restart needs, the others cover a request cut again while it ran (the fault test drops
+every connection every 0.4 s, twelve times, on a loaded box); a database that stays away still gets the 500
+page.
 """
 import contextlib
 import logging
 import sys
 import threading
+import time
 
 from django.conf import settings
 from django.core.signals import got_request_exception
@@ -89,7 +91,7 @@ class RetryDroppedConnectionMiddleware:
 
     def __call__(self, request):
         response = self._run(request)
-        for attempt in range(getattr(settings, "DB_DROPPED_RETRIES", 2)):
+        for attempt in range(getattr(settings, "DB_DROPPED_RETRIES", 3)):
             if not (_state.dropped and response.status_code >= 500):
                 return response
             match = getattr(request, "resolver_match", None)
@@ -103,5 +105,6 @@ class RetryDroppedConnectionMiddleware:
                 with contextlib.suppress(Error, DatabaseError):
                     conn.close()  # the next query opens a fresh one
             request.db_retried = True  # a view can tell a later run (backend/raters/views.py)
+            time.sleep(0.05 * 2 ** attempt)  # a restart or a storm of cuts: give it a moment
             response = self._run(request)
         return response

@@ -125,7 +125,7 @@ STORAGES = {
 WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 
 # A request whose database connection dropped runs again at most this many times (backend/dbretry.py).
-DB_DROPPED_RETRIES = int(os.environ.get("DB_DROPPED_RETRIES", "2"))
+DB_DROPPED_RETRIES = int(os.environ.get("DB_DROPPED_RETRIES", "3"))
 # Rater requests mark expired tasks abandoned at most this often per study and process (seconds).
 RATER_EXPIRY_INTERVAL = float(os.environ.get("RATER_EXPIRY_INTERVAL", "15"))
 

@@ -114,18 +114,20 @@ def has_open_items(study: Study) -> bool:
             .filter(live__lt=study.ratings_per_item).exists())
 
 
-def _blocked_items(assignment: Assignment) -> set[int]:
-    """Items this rater must not get: seen ones, their attention checks, and the sources of seen checks."""
-    seen = set(assignment.tasks.values_list("item_id", flat=True))
-    sources = set(Item.objects.filter(id__in=seen).exclude(check_source=None).values_list("check_source_id", flat=True))
-    checks = set(Item.objects.filter(check_source_id__in=seen | sources).values_list("id", flat=True))
-    return seen | sources | checks
+def _blocked_items(assignment: Assignment):
+    """Items this rater must not get: seen ones, their attention checks, and the sources of seen checks (and
+    those sources' other checks). A subquery of the caller's query, not a round trip of its own."""
+    seen = Task.objects.filter(assignment_id=assignment.pk).values("item_id")
+    sources = Item.objects.filter(id__in=seen, check_source__isnull=False).values("check_source_id")
+    return Item.objects.filter(Q(id__in=seen) | Q(id__in=sources) | Q(check_source_id__in=seen)
+                               | Q(check_source_id__in=sources)).values("id")
 
 
 def create_next(assignment: Assignment, study: Study, now) -> Task | None:
     """The next rating or attention-check task of the assignment, or None when its work is done or the pool
     has nothing left for this rater."""
-    done = assignment.tasks.exclude(purpose=Task.Purpose.QUIZ).count()
+    counts = assignment.tasks.aggregate(all=Count("id"), work=Count("id", filter=~Q(purpose=Task.Purpose.QUIZ)))
+    done, position = counts["work"], counts["all"]  # the caller holds the assignment's row lock
     total, check_positions = plan(assignment)
     if done >= total:
         return None
@@ -135,14 +137,14 @@ def create_next(assignment: Assignment, study: Study, now) -> Task | None:
                   .annotate(uses=Count("tasks")).values_list("id", "uses"))
         if checks:
             pk = min(checks, key=lambda c: (c[1], seeded_hash(study.seed, assignment.pk, c[0])))[0]
-            return make_task(assignment, Item.objects.get(pk=pk), Task.Purpose.ATTENTION, now)
+            return make_task(assignment, Item.objects.get(pk=pk), Task.Purpose.ATTENTION, now, position)
     open_items = (regular_items(study).exclude(id__in=blocked)
                   .annotate(live=Count("tasks", filter=in_flight(now, "tasks__")))
                   .filter(live__lt=study.ratings_per_item).values_list("id", "live"))
     # Fewest accepted + in-flight ratings first; ties broken by a seeded per-rater hash, not by id.
     ranked = [pk for pk, _ in sorted(open_items, key=lambda c: (c[1], seeded_hash(study.seed, assignment.pk, c[0])))]
     item = claim_slot(ranked, study.ratings_per_item, now)
-    return make_task(assignment, item, Task.Purpose.RATING, now) if item is not None else None
+    return make_task(assignment, item, Task.Purpose.RATING, now, position) if item is not None else None
 
 
 def claim_slot(ranked: list[int], k: int, now) -> Item | None:
@@ -171,7 +173,8 @@ class _Full(Exception):
     """The claimed item has no free slot: roll its savepoint back, releasing the lock."""
 
 
-def make_task(assignment: Assignment, item: Item, purpose: str, now) -> Task:
+def make_task(assignment: Assignment, item: Item, purpose: str, now, position: int | None = None) -> Task:
+    """`position`: the assignment's number of tasks so far, when the caller has counted them."""
     study = assignment.study
     order = base_order(item, study.seed)
     if purpose == Task.Purpose.QUIZ:
@@ -182,7 +185,8 @@ def make_task(assignment: Assignment, item: Item, purpose: str, now) -> Task:
         shift = _next_shift(item, len(order), now)
         order = shifted(order, shift)
         expires = now + timedelta(minutes=study.assignment_timeout_minutes)
-    return Task.objects.create(assignment=assignment, item=item, purpose=purpose, position=assignment.tasks.count(),
+    position = assignment.tasks.count() if position is None else position
+    return Task.objects.create(assignment=assignment, item=item, purpose=purpose, position=position,
                                shown_order=order, shift=shift, expires_at=expires)
 
 
