@@ -13,8 +13,8 @@ import time
 
 import redis
 
-from worker import celery_config as celery_settings
 from backend.celery import app
+from worker import celery_config as celery_settings
 
 INTERACTIVE, BATCH, RENDER, WEB = (celery_settings.INTERACTIVE, celery_settings.BATCH, celery_settings.RENDER,
                                    celery_settings.WEB)

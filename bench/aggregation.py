@@ -136,7 +136,7 @@ def sushi(args):
                for i in (0, 1))
     print(f"whole analyse(), as the page runs it: {t_new:.2f} s; before issue 20 (same data, same run): {t_old:.2f} s "
           f"-> RATIO {t_old / t_new:.1f}x; max |Δθ| {d_theta:.1e}, max |Δ CI end| {d_ci:.1e}")
-    dc, kind = crowd_study(theta, n_items=1000, raters_per_item=5, items_per_rater=20,
+    dc, _kind = crowd_study(theta, n_items=1000, raters_per_item=5, items_per_rater=20,
                            rng=np.random.default_rng(args.seed), random_share=0.1, biased_share=0.1)
     t = time.perf_counter()
     f = ra.fit(dc)

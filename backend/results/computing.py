@@ -16,8 +16,7 @@ import time
 from django.conf import settings
 from django.utils import timezone
 
-from .aggregation import analyse, clean
-from .aggregation import plackett_luce, rater_aware
+from .aggregation import analyse, clean, plackett_luce, rater_aware
 from .figures import render_all
 from .loading import EXCLUDED_STATUSES, StudyData, load_study
 from .models import AggregateResult

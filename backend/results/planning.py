@@ -2,8 +2,6 @@
 after a pilot. Owned by the results app; the study page links to it."""
 from __future__ import annotations
 
-import io
-
 import numpy as np
 from django.shortcuts import render
 
@@ -45,8 +43,8 @@ def curve_svg(p: planner.Plan, target: float | None, labels) -> str:
 
 @study_view(VIEW)
 def planner_page(request, study):
-    from .computing import load
     from .aggregation import plackett_luce as pl
+    from .computing import load
 
     q = request.GET
     n_items = max(1, int(q.get("items") or study.items.filter(is_gold=False, check_kind="").count() or 20))

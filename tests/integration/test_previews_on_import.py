@@ -10,10 +10,10 @@ from celery.result import AsyncResult
 from django.core.management import call_command
 
 from backend.celery import app as backend_app
-from worker.celery_config import INSTALLATION
 from backend.studies import player_markup, previews
 from backend.studies.models import MotionClip, Study
 from tests.services import point_app_at
+from worker.celery_config import INSTALLATION
 
 pytestmark = [pytest.mark.integration, pytest.mark.django_db(transaction=True)]
 RENDER_QUEUE = f"{INSTALLATION}:render"  # Redis key of the `render` queue (keys carry the installation prefix)

@@ -80,7 +80,7 @@ def _up(proc, port, redis_url, log):
 def test_run_script_serves_seeded_study_and_stays_up(make_run):
     proc, port, redis_url, log = make_run
     _up(proc, port, redis_url, log)
-    status, body = _get(f"http://127.0.0.1:{port}/r/demo-captions/")
+    _status, body = _get(f"http://127.0.0.1:{port}/r/demo-captions/")
     assert "MOST to the LEAST" in body or "consent" in body.lower()
     output = log.read_text()
     # The README quotes the full rater link that make run prints.

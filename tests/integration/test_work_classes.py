@@ -96,7 +96,7 @@ def test_render_worker_killed_mid_render_costs_only_a_delay(stack, paths):
     assert previews.queue_preview(clip) == "queued"
 
     def rendering():
-        state, info = previews._task_state(MotionClip.objects.get(pk=clip.pk).preview_task_id)
+        state, _info = previews._task_state(MotionClip.objects.get(pk=clip.pk).preview_task_id)
         return state == "PROGRESS"
 
     _wait(rendering, 90, "the render never reported progress")

@@ -179,7 +179,7 @@ def newton(design: ChoiceDesign, weights: np.ndarray | None = None, initial: np.
     eye = np.eye(k)
     ones = np.ones((k, k)) / k
     iu, ju = np.triu_indices(k, 1)
-    f_prev = None
+    f_prev, prev_active = None, None  # the objective of the last step, and which fits it covered
     for _ in range(max_iter):
         th, aa, CC, al = theta[active], a[active], C[active], alpha[active]
         e = np.exp(th - th.max(axis=1, keepdims=True))

@@ -28,7 +28,7 @@ def crowd_study(theta, n_items: int, raters_per_item: int, items_per_rater: int,
     R = int(raters.max()) + 1
     kind = np.zeros(R, dtype=np.int64)
     perm = rng.permutation(R)
-    n_rand, n_bias = int(round(random_share * R)), int(round(biased_share * R))
+    n_rand, n_bias = round(random_share * R), round(biased_share * R)
     kind[perm[:n_rand]] = 1
     kind[perm[n_rand:n_rand + n_bias]] = 2
     if order == "item":

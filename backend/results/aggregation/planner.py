@@ -53,7 +53,7 @@ class Plan:
 
 
 def n_raters_for(n_items: int, raters_per_item: int, items_per_rater: int) -> int:
-    return max(int(math.ceil(n_items * raters_per_item / items_per_rater)), raters_per_item)
+    return max(math.ceil(n_items * raters_per_item / items_per_rater), raters_per_item)
 
 
 def plan(theta, n_items: int, items_per_rater: int, raters_per_item=(1, 2, 3, 4, 6, 8, 12, 16), n_sims: int = 40,

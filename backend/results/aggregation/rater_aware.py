@@ -31,9 +31,8 @@ with the same η, a rater not drawn has no η in that resample (its interval is 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse

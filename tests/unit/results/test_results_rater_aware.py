@@ -17,7 +17,7 @@ TRUE_ORDER = np.argsort(-THETA)
 
 
 def _crowd(seed, **kw):
-    args = dict(n_items=60, raters_per_item=5, items_per_rater=12, random_share=0.1, biased_share=0.1, order="item")
+    args = {"n_items": 60, "raters_per_item": 5, "items_per_rater": 12, "random_share": 0.1, "biased_share": 0.1, "order": "item"}
     args.update(kw)
     return crowd_study(THETA, rng=np.random.default_rng(seed), **args)
 
@@ -56,7 +56,7 @@ def test_reliability_separates_random_raters_and_position_bias_is_estimated():
 
 
 def test_clean_crowd_gives_the_plain_fit():
-    d, kind = _crowd(5, random_share=0.0, biased_share=0.0, order="task")
+    d, _kind = _crowd(5, random_share=0.0, biased_share=0.0, order="task")
     f0, f1 = pl.fit(d), ra.fit(d)
     # The same order; the worths a little stretched (the mixture reads a few surprising rankings as random).
     assert (np.argsort(-f1.theta) == np.argsort(-f0.theta)).all()
@@ -73,7 +73,7 @@ def test_fixed_display_order_leaves_the_positional_class_out():
 
 
 def test_bootstrap_intervals_and_absent_raters():
-    d, kind = _crowd(2, n_items=30, order="task")
+    d, _kind = _crowd(2, n_items=30, order="task")
     f = ra.fit(d)
     a = ra.bootstrap(f, n_boot=120, seed=4)
     b = ra.bootstrap(f, n_boot=120, seed=4)
