@@ -240,8 +240,14 @@ def main() -> None:
 
     if args.family in ("all", "t2mgpt"):
         rows += bench_t2mgpt(n, args.t2mgpt_subset or max(5, n // 30), rng, rate)
-    if args.family == "t2mgpt":
+    if args.family == "t2mgpt":  # TM2T's batched text→motion in the same run, for the comparison
+        vq, t2m = VQTokenizer(VQConfig.paper()).eval(), TextToMotion(TextToMotionConfig.paper()).eval()
+        mean, std = np.zeros(263, np.float32), np.ones(263, np.float32)
+        lens = torch.from_numpy(rng.integers(5, 23, size=n))
+        _, t_batch = timed(lambda: t2m_batched(t2m, vq, mean, std, torch.randn(n, 22, 300), lens))
+        report("TM2T t2m batched (same run)", t_batch, None, None)
         print_rows(rows, rate)
+        print(f"load average at the end: {os.getloadavg()[0]:.1f}")
         return
     vq = VQTokenizer(VQConfig.paper()).eval()
     t2m = TextToMotion(TextToMotionConfig.paper()).eval()

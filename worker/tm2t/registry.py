@@ -24,7 +24,7 @@ folders (opt.txt's ``model_kind``) and its release's own layout (e.g. T2M-GPT's 
 no opt.txt), and which kind its generators decode with. Every entry carries its ``family``; the callers
 (``worker.tm2t.api``, ``worker.model_batches``, ``worker.train.systems``) route by it. A new family (say
 MoMask's residual VQ) is a new ``Family`` here and a module of its own, not a new path through the code.
-The shipped demo models of every family are offered under ``demo/`` (``DEMO_ROOTS``).
+The shipped demo models of every family are offered under ``demo/`` (``DEMO_ROOT``, ``T2MGPT_DEMO_ROOT``).
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ DEMO_MOTION2TEXT = "demo/m2t"
 DEMO_TEXT2MOTION = "demo/t2m"
 DEMO_EVALUATOR = "demo/evaluator"
 DEMO_T2MGPT = "demo/t2mgpt"
-DEMO_ROOTS = (DEMO_ROOT, Path(__file__).resolve().parents[1] / "t2mgpt" / "demo_checkpoints")
+T2MGPT_DEMO_ROOT = Path(__file__).resolve().parents[1] / "t2mgpt" / "demo_checkpoints"
 _DEFAULTS = {"motion2text": (OFFICIAL_MOTION2TEXT, DEMO_MOTION2TEXT),
              "text2motion": (OFFICIAL_TEXT2MOTION, DEMO_TEXT2MOTION)}
 _MAX_DEPTH = 3
@@ -121,7 +121,7 @@ def discover(root=None) -> dict[str, Entry]:
     if root is not None:
         return _discover_tree(Path(root))
     found = _discover_tree(checkpoints_root())
-    for demo_root in DEMO_ROOTS:
+    for demo_root in (DEMO_ROOT, T2MGPT_DEMO_ROOT):  # each family's shipped demo models
         for name, entry in _discover_tree(demo_root, DEMO_PREFIX).items():
             found.setdefault(name, entry)
     return found

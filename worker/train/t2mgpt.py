@@ -229,15 +229,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--clips", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--vq-iters", type=int, default=400)
-    ap.add_argument("--gpt-iters", type=int, default=500)
+    ap.add_argument("--gpt-iters", type=int, default=550)
     ap.add_argument("--vq-lr", type=float, default=1e-3)
-    ap.add_argument("--gpt-lr", type=float, default=1e-3)
+    ap.add_argument("--gpt-lr", type=float, default=2e-3)
     ap.add_argument("--pkeep", type=float, default=0.5, help="share of input codes kept (the release: 0.5)")
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--eval-every", type=int, default=50)
     ap.add_argument("--replications", type=int, default=20)
     ap.add_argument("--mm-texts", type=int, default=32)
     ap.add_argument("--no-evaluate", action="store_true")
+    ap.add_argument("--only-evaluate", action="store_true",
+                    help="score the models already in --out (trained into --work) and add the metrics to training.json")
     ap.add_argument("--device", default="auto")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--no-progress", action="store_true")
@@ -248,13 +250,20 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     work, out = Path(args.work), Path(args.out)
+    if args.only_evaluate:
+        summary = json.loads((out / "training.json").read_text(encoding="utf-8"))
+        summary["metrics"] = evaluate(Path(args.data or summary["data"]), out, work, args)
+        summary["size_bytes"] = sum(p.stat().st_size for p in out.rglob("*") if p.is_file() and p.name != "README.md")
+        (out / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        (out / "README.md").write_text(readme_text(summary), encoding="utf-8")
+        return 0
     if (work / "train_log.jsonl").exists():
         raise TrainError(f"{work}: already holds a run; pass a new --work folder")
     work.mkdir(parents=True, exist_ok=True)
     device = pick_device(args.device)
     threads = pick_threads(args.threads)
     rng = seed_everything(args.seed)
-    t0, cpu0, load = time.perf_counter(), _cpu(), [round(os.getloadavg()[0], 2)]
+    load = [round(os.getloadavg()[0], 2)]
     seconds: dict[str, float] = {}
     logf = open(work / "train_log.jsonl", "w", encoding="utf-8")  # noqa: SIM115 -- closed below
 
@@ -332,22 +341,84 @@ def main(argv: list[str] | None = None) -> int:
           flush=True)
     if not args.no_evaluate:
         summary["metrics"] = evaluate(data, out, work, args)
-    summary["size_bytes"] = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    summary["size_bytes"] = sum(p.stat().st_size for p in out.rglob("*") if p.is_file() and p.name != "README.md")
     (out / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    (out / "README.md").write_text(readme_text(summary), encoding="utf-8")
     return 0
+
+
+def readme_text(summary: dict) -> str:
+    """The demo folder's README.md, from its training.json."""
+    m = summary.get("metrics") or {}
+    params = summary.get("parameters", {})
+    lines = [
+        "# T2M-GPT demo models (MotionEval-Synth)",
+        "",
+        "Small T2M-GPT models trained from scratch on the project's synthetic corpus, so that a fresh clone",
+        "generates with the second model family with no download. The registry offers them as `demo/t2mgpt`",
+        "(the transformer, with its text encoder) and `demo/t2mgpt_vqvae` (the tokenizer); folders in the",
+        "project's layout (`opt.txt`, `model/finest.tar`, `meta/`); `glove/` holds the corpus's word vectors.",
+        "",
+        "**No CLIP here.** The release conditions its transformer on CLIP ViT-B/32 text features; CLIP's weights",
+        "cannot be fetched on this machine, so these models use a small text encoder trained on the corpus in",
+        "CLIP's place (the caption's word vectors → bidirectional GRU → a 128-dim feature, trained together with",
+        "the transformer; `worker/t2mgpt/text.py`, `CorpusTextEncoder`). It knows only the corpus's vocabulary.",
+        "The official checkpoints, put under `MOTIONEVAL_CHECKPOINTS`, use CLIP from a local file.",
+        "",
+        "## How they were made",
+        "",
+        "```",
+        "python -m worker.train.t2mgpt --out worker/t2mgpt/demo_checkpoints",
+        "```",
+        "",
+        (f"The TM2T demo's corpus (1000 MotionEval-Synth clips, seed {summary.get('seed', 0)}, 80/10/10 split); "
+        f"VQ-VAE {params.get('vqvae', 0):,} parameters ({summary['iterations']['vqvae']} iterations of batch "
+        f"{summary['batch_size']}, lr {summary['lr']['vqvae']:g}), transformer {params.get('gpt', 0):,} and text "
+        f"encoder {params.get('text_encoder', 0):,} ({summary['iterations']['gpt']} iterations, lr "
+        f"{summary['lr']['gpt']:g}, pkeep {summary['pkeep']:g}). Training {summary['training_seconds']:.0f} s wall, "
+        f"**{summary['training_cpu_seconds'] / 60:.1f} CPU-min** on {summary.get('threads', 1)} thread(s) of the "
+        f"2-core box (load average {summary.get('load_average')}: the machine was shared); stage seconds "
+        f"{json.dumps(summary.get('stage_seconds', {}))}. Validation: VQ-VAE L1 {summary['val']['vqvae_l1']:.3f} "
+        f"(normalised features), transformer cross-entropy {summary['val']['gpt_loss']:.3f}. Size "
+        f"{summary.get('size_bytes', 0) / 2 ** 20:.1f} MB."),
+        "",
+    ]
+    if m:
+        lines += [
+            "## Metrics on the synthetic test split",
+            "",
+            "Scored with TM2T's `demo/evaluator`, T2M-GPT beside TM2T's `demo/t2m` in the same run (the release's",
+            "sampling: the whole distribution, a motion ends when the end token is drawn), by",
+            "",
+            "```",
+            "python -m worker.train.evaluate --data <corpus> --split test --evaluator demo/evaluator \\",
+            (f"    --t2m demo/t2mgpt demo/t2m --random-tokens demo/tokenizer --replications "
+             f"{m['settings']['replications']} --mm-texts {m['settings']['mm_texts']}"),
+            "```",
+            "",
+            "```",
+            m.get("table", ""),
+            "```",
+            "",
+            "Numbers are on synthetic data with the project's own evaluator, not comparable with the paper's",
+            "HumanML3D table (T2M-GPT reports top-3 0.775, FID 0.116 there).",
+            "",
+        ]
+    return "\n".join(lines)
 
 
 def evaluate(data: Path, out: Path, work: Path, args) -> dict:
     """The test-split metrics, T2M-GPT beside TM2T's demo text→motion model, with the TM2T demo evaluator."""
     metrics_path = work / "metrics.json"
     cmd = [sys.executable, "-m", "worker.train.evaluate", "--data", str(data), "--split", "test",
-           "--evaluator", "demo/evaluator", "--t2m", str(out / "t2mgpt"), "demo/t2m",
+           "--evaluator", "demo/evaluator",
+           "--t2m", "demo/t2mgpt" if out.resolve() == DEFAULT_OUT.resolve() else str(out / "t2mgpt"), "demo/t2m",
            "--random-tokens", "demo/tokenizer", "--replications", str(args.replications),
            "--mm-texts", str(args.mm_texts), "--seed", str(args.seed), "--json", str(metrics_path)]
     if args.no_progress:
         cmd.append("--no-progress")
     t, cpu = time.perf_counter(), _cpu()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, check=False, capture_output=True, text=True)
     (work / "evaluate.log").write_text(proc.stdout + proc.stderr, encoding="utf-8")
     if proc.returncode != 0:
         raise TrainError(f"{work / 'evaluate.log'}: the evaluation failed:\n" + "\n".join(

@@ -60,7 +60,7 @@ def test_ema_codebook_moves_to_the_assigned_mean_and_resets_unused_codes():
     q.generator = torch.Generator().manual_seed(0)
     z = torch.randn(2, TINY_VQ.dim_code, 40)
     q(z)  # initialises
-    z_q, _, _, ids = q(z)
+    _, _, _, ids = q(z)
     flat = z.permute(0, 2, 1).reshape(-1, TINY_VQ.dim_code)
     used = ids.flatten().unique()
     for c in used[:3]:

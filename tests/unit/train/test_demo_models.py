@@ -27,6 +27,7 @@ def test_defaults_prefer_official_models(tmp_path, monkeypatch):
 
 def test_demo_root_is_always_discovered_and_shadowed_by_the_root(tmp_path, monkeypatch, tiny_demo):
     monkeypatch.setattr(registry, "DEMO_ROOT", tiny_demo)
+    monkeypatch.setattr(registry, "T2MGPT_DEMO_ROOT", tmp_path / "no_t2mgpt_demo")  # the other family's demo
     monkeypatch.setenv("MOTIONEVAL_CHECKPOINTS", str(tmp_path / "root"))
     entries = registry.discover()
     assert {n: e.kind for n, e in entries.items()} == {"demo/tokenizer": "tokenizer", "demo/m2t": "motion2text"}
