@@ -114,6 +114,7 @@ TABLE = {
     "results:progress": V,
     "results:figure": V,
     "results:export": V,
+    "results:planner": V,
     "results:metrics_upload": E,
     "results:metrics_delete": E,
     "clips:clip": CLIP_ROW,
