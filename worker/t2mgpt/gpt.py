@@ -14,8 +14,8 @@ the end token.
 Block: x + proj(attention(ln1(x))), then x + mlp(ln2(x)), mlp = Linear(d, ff·d), GELU (exact), Linear(ff·d,
 d), dropout; attention with biases on key / query / value / proj, scores / √(d/heads), causal.
 
-Decoding runs one position at a time with a key/value cache (``start`` / ``step``): each step adds one row
-per block to the cache, so a motion of n codes costs n + 1 positions instead of the (n + 1)(n + 2)/2 the
+Decoding runs one position at a time with a key/value cache (``start`` / ``step``): each step writes one row
+per block into the cache's preallocated buffers, so a motion of n codes costs n + 1 positions instead of the (n + 1)(n + 2)/2 the
 release's loop computes (it re-runs the whole prefix for every new code). Because the model is causal the
 cached logits equal the full forward pass's (tested).
 """
@@ -114,13 +114,19 @@ class CausalSelfAttention(nn.Module):
                                            dropout_p=self.attn_drop.p if self.training else 0.0)
         return self._out(y)
 
-    def step(self, x: torch.Tensor, cache: list[torch.Tensor] | None) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """One new position per row (B, 1, d) over the cached keys/values [k (B, H, t, dk), v]."""
+    def step(self, x: torch.Tensor, cache: list[torch.Tensor] | None, t: int) -> tuple[torch.Tensor, list]:
+        """One new position ``t`` per row (B, 1, d). The cache [k, v] holds (B, H, block_size, dk) buffers
+        allocated at the first step and filled in place (no copy of the earlier positions per step)."""
         k, v = self._heads(x, self.key), self._heads(x, self.value)
-        if cache is not None:
-            k, v = torch.cat([cache[0], k], 2), torch.cat([cache[1], v], 2)
-        y = F.scaled_dot_product_attention(self._heads(x, self.query), k, v)  # every cached position is earlier
-        return self._out(y), [k, v]
+        if cache is None:
+            b, h, _, dk = k.shape
+            n = self.mask.shape[-1]
+            cache = [k.new_empty(b, h, n, dk), v.new_empty(b, h, n, dk)]
+        cache[0][:, :, t] = k[:, :, 0]
+        cache[1][:, :, t] = v[:, :, 0]
+        y = F.scaled_dot_product_attention(self._heads(x, self.query), cache[0][:, :, : t + 1],
+                                           cache[1][:, :, : t + 1])  # every cached position is earlier
+        return self._out(y), cache
 
 
 class Block(nn.Module):
@@ -136,8 +142,8 @@ class Block(nn.Module):
         x = x + self.attn(self.ln1(x))
         return x + self.mlp(self.ln2(x))
 
-    def step(self, x, cache):
-        a, cache = self.attn.step(self.ln1(x), cache)
+    def step(self, x, cache, t: int):
+        a, cache = self.attn.step(self.ln1(x), cache, t)
         x = x + a
         return x + self.mlp(self.ln2(x)), cache
 
@@ -182,7 +188,8 @@ class TransHead(nn.Module):
 
 @dataclass
 class GPTCache:
-    """Decoding state: per block the keys/values of the positions fed so far."""
+    """Decoding state: per block the keys/values of the positions fed so far (buffers of block_size
+    positions, the first ``length`` filled)."""
     text: torch.Tensor  # (B, dim_text)
     layers: list = field(default_factory=list)
     length: int = 0
@@ -246,7 +253,7 @@ class TextToMotionGPT(nn.Module):
         caches = state.layers or [None] * len(self._blocks())
         new = []
         for block, cache in zip(self._blocks(), caches):
-            x, kv = block.step(x, cache)
+            x, kv = block.step(x, cache, t)
             new.append(kv)
         state.layers, state.length = new, t + 1
         return self.trans_head.head(self.trans_head.ln_f(x))[:, 0]
