@@ -211,3 +211,26 @@ def test_pipeline_encode_then_decode_round_trips_lengths(tiny_root):
     assert [len(c) for c in codes] == [2, 10, 1]
     out = pipeline.decode(vq, codes + [[]])
     assert [len(f) for f in out] == [8, 40, 4, 0]
+
+
+@pytest.mark.skipif(not HAS_CLIP_TOKENIZER, reason="clip-anytorch is not installed")
+def test_clip_text_tower_equals_the_reference_implementation(tmp_path):
+    """OpenAI's CLIP model code as clip-anytorch ships it (``clip/model.py``, loaded on its own: the package's
+    __init__ wants torchvision) on a tiny random CLIP: our text tower gives its ``encode_text``."""
+    import importlib.util as iu
+
+    spec = iu.find_spec("clip")
+    path = next(iter(spec.submodule_search_locations)) + "/model.py"
+    ref_spec = iu.spec_from_file_location("clip_reference_model", path)
+    ref_mod = iu.module_from_spec(ref_spec)
+    ref_spec.loader.exec_module(ref_mod)
+    torch.manual_seed(0)
+    ref = ref_mod.CLIP(embed_dim=16, image_resolution=32, vision_layers=1, vision_width=64, vision_patch_size=16,
+                       context_length=77, vocab_size=49408, transformer_width=64, transformer_heads=1,
+                       transformer_layers=2).eval()
+    torch.save(ref.state_dict(), tmp_path / "tiny_clip.pt")
+    ours = text.load_clip(tmp_path / "tiny_clip.pt", expected_dim=16)
+    tokens = text.tokenize(ours.tokenizer, ["a person walks forward", "jumps", "word " * 90])
+    with torch.no_grad():
+        want = ref.encode_text(tokens)
+    assert torch.allclose(ours(["a person walks forward", "jumps", "word " * 90]), want, atol=1e-5)
