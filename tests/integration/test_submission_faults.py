@@ -40,10 +40,10 @@ def play(stack, slug, during):
     return raters, book
 
 
-def while_running(raters, every: float, action, times: int):
-    """Call `action` every `every` seconds, `times` times, while raters are still working."""
+def while_running(raters, every: float, action, times: int, enough=None):
+    """Call `action` every `every` seconds, `times` times (or until `enough()` holds), while raters work."""
     done = 0
-    while done < times and any(not r.completion_code for r in raters):
+    while done < times and any(not r.completion_code for r in raters) and not (enough and enough()):
         time.sleep(every)
         action()
         done += 1
@@ -70,8 +70,11 @@ def test_gunicorn_worker_killed_mid_request(stack):
             os.kill(victim, signal.SIGKILL)
             killed.append(victim)
 
-    raters, _ = play(stack, "fault-gunicorn", lambda rs: while_running(rs, 0.8, kill_one, times=4))
-    assert len(killed) == 4
+    # A kill lands on a request in flight only by chance (a task's two requests take milliseconds): keep killing,
+    # at least 4 times, until some rater has had a request reset, at most 16 times.
+    raters, _ = play(stack, "fault-gunicorn", lambda rs: while_running(
+        rs, 0.5, kill_one, times=16, enough=lambda: len(killed) >= 4 and sum(r.retries for r in rs) > 0))
+    assert len(killed) >= 4
     assert sum(r.retries for r in raters) > 0  # some in-flight requests were reset and retried
     deadline = time.time() + 30
     while time.time() < deadline and len(set(stack.gunicorn_workers()) - set(killed)) < 2:
