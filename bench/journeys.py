@@ -63,6 +63,8 @@ class MakeRun:
                     "RATE_LIMITS_ENABLED": "0", "DEMO_RATE_LIMIT": "100000", "DEMO_QUEUE_CAP_PER_VISITOR": "100"}
         self.env.pop("DATABASE_URL", None)
         self.log = tmp / "run.log"
+        # This process too, before anything imports the Celery settings (they read the environment once).
+        os.environ.update({k: self.env[k] for k in ("MOTIONEVAL_VAR", "REDIS_URL", "CELERY_RESULT_BACKEND")})
 
     def __enter__(self):
         self.proc = subprocess.Popen(["scripts/run.sh"], cwd=ROOT, env=self.env, stdout=self.log.open("w"),
