@@ -34,6 +34,21 @@ SCHEMES = ("raters+items", "pigeonhole", "raters", "items", "rankings")
 STATS = ("mean_rank", "borda", "borda_mean", "win_rate", "hist_share", "theta", "p_first")
 
 
+def percentile_ci(rep: np.ndarray, level: float, min_share: float) -> tuple[np.ndarray, np.ndarray]:
+    """Percentile interval (lo, hi) over resamples `rep` (B, ...), NaN where a resample leaves it undefined;
+    NaN too where fewer than `min_share` of the resamples define it."""
+    shape = rep.shape[1:]
+    if rep.shape[0] == 0:
+        return np.full(shape, np.nan), np.full(shape, np.nan)
+    a = (1 - level) / 2
+    share = np.isfinite(rep).mean(axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lo, hi = np.nanpercentile(rep, [100 * a, 100 * (1 - a)], axis=0)
+    bad = share < min_share
+    return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
+
+
 @dataclass
 class BootstrapResult:
     n_boot: int
@@ -48,17 +63,7 @@ class BootstrapResult:
     def ci(self, name: str, min_share: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
         """Percentile interval (lo, hi) for a statistic; NaN where fewer than `min_share` of the
         resamples define it."""
-        rep = self.replicates[name]
-        shape = rep.shape[1:]
-        if rep.shape[0] == 0:
-            return np.full(shape, np.nan), np.full(shape, np.nan)
-        a = (1 - self.level) / 2
-        share = np.isfinite(rep).mean(axis=0)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, hi = np.nanpercentile(rep, [100 * a, 100 * (1 - a)], axis=0)
-        bad = share < min_share
-        return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
+        return percentile_ci(self.replicates[name], self.level, min_share)
 
 
 def _unit_counts(ids: np.ndarray, size: int, B: int, rng) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .data import RankingData
+from .simulate import crossed_design
 
 
 def crowd_study(theta, n_items: int, raters_per_item: int, items_per_rater: int, rng: np.random.Generator,
@@ -19,12 +20,8 @@ def crowd_study(theta, n_items: int, raters_per_item: int, items_per_rater: int,
     Returns (data, kind) with kind per rater: 0 informative, 1 random, 2 position-biased."""
     theta = np.asarray(theta, dtype=float)
     n = len(theta)
-    m = n_items * raters_per_item
-    items = np.repeat(np.arange(n_items), raters_per_item)
-    slots = np.arange(m)
-    n_raters = max(int(np.ceil(m / items_per_rater)), raters_per_item)
-    raters = (slots % raters_per_item) * int(np.ceil(n_raters / raters_per_item)) + (slots // raters_per_item) // items_per_rater
-    raters = np.unique(raters, return_inverse=True)[1].reshape(-1)
+    items, raters = crossed_design(n_items, raters_per_item, items_per_rater)
+    m = len(items)
     R = int(raters.max()) + 1
     kind = np.zeros(R, dtype=np.int64)
     perm = rng.permutation(R)

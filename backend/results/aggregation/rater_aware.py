@@ -31,7 +31,6 @@ with the same η, a rater not drawn has no η in that resample (its interval is 
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,7 +39,7 @@ from scipy.special import expit, gammaln
 
 from . import choice_sets as cs
 from . import plackett_luce as pl
-from .bootstrap import resample_weights
+from .bootstrap import percentile_ci, resample_weights
 from .counts import patterns
 from .data import RankingData, tie_groups
 
@@ -392,14 +391,7 @@ class RaterAwareBootstrap:
     def ci(self, name: str, min_share: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
         """Percentile interval over the resamples that define the statistic (a rater's η: those that drew it;
         NaN where fewer than `min_share` do)."""
-        rep = self.replicates[name]
-        a = (1 - self.level) / 2
-        share = np.isfinite(rep).mean(axis=0)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, hi = np.nanpercentile(rep, [100 * a, 100 * (1 - a)], axis=0)
-        bad = share < min_share
-        return np.where(bad, np.nan, lo), np.where(bad, np.nan, hi)
+        return percentile_ci(self.replicates[name], self.level, min_share)
 
 
 def _softmax(x):

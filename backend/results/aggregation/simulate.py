@@ -13,6 +13,17 @@ def sample_pl(theta, m: int, rng: np.random.Generator) -> np.ndarray:
     return np.argsort(-(theta[None, :] + g), axis=1)
 
 
+def crossed_design(n_items: int, raters_per_item: int, items_per_rater: int) -> tuple[np.ndarray, np.ndarray]:
+    """(item, rater) of each of the n_items·raters_per_item ratings: each item by distinct raters, each rater on
+    about `items_per_rater` items (slots are assigned so that consecutive slots of one item differ)."""
+    m = n_items * raters_per_item
+    items = np.repeat(np.arange(n_items), raters_per_item)
+    slots = np.arange(m)
+    n_raters = max(int(np.ceil(m / items_per_rater)), raters_per_item)
+    raters = (slots % raters_per_item) * int(np.ceil(n_raters / raters_per_item)) + (slots // raters_per_item) // items_per_rater
+    return items, np.unique(raters, return_inverse=True)[1].reshape(-1)
+
+
 def simulate_study(theta, n_items: int, raters_per_item: int, items_per_rater: int, rng: np.random.Generator,
                    item_sd: float = 0.0, rater_sd: float = 0.0,
                    shown_random: bool = True) -> RankingData:
@@ -20,13 +31,8 @@ def simulate_study(theta, n_items: int, raters_per_item: int, items_per_rater: i
     each rater ranks `items_per_rater` items. `item_sd` and `rater_sd` add item- and rater-level variation of the worths (random effects)."""
     theta = np.asarray(theta, dtype=float)
     n = len(theta)
-    m = n_items * raters_per_item
-    items = np.repeat(np.arange(n_items), raters_per_item)
-    # Assign raters in slots so that no rater sees an item twice (consecutive slots of one item differ).
-    slots = np.arange(m)
-    n_raters = max(int(np.ceil(m / items_per_rater)), raters_per_item)
-    raters = (slots % raters_per_item) * int(np.ceil(n_raters / raters_per_item)) + (slots // raters_per_item) // items_per_rater
-    raters = np.unique(raters, return_inverse=True)[1].reshape(-1)
+    items, raters = crossed_design(n_items, raters_per_item, items_per_rater)
+    m = len(items)
     item_theta = theta[None, :] + item_sd * rng.standard_normal((n_items, n))
     rater_dev = rater_sd * rng.standard_normal((int(raters.max()) + 1, n))
     g = rng.gumbel(size=(m, n))
