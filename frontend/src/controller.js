@@ -3,23 +3,13 @@
 import { decodeClip, ClipError } from "./clipformat.js";
 import { Clock, SPEEDS } from "./clock.js";
 import { pageRecorder } from "./events.js";
+import { el } from "./dom.js";
 import { Surface } from "./surface.js";
 import { SkeletonView, ViewState, webglAvailable, clipBounds, frameHalfFor, defaultAzimuth, travelsFar } from "./view.js";
 
 const controllers = [];
 const players = []; // window.__motionPlayers: one entry per clip element
 let loopRunning = false;
-
-function el(tag, props = {}, ...children) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(props)) {
-    if (k === "class") e.className = v;
-    else if (k === "text") e.textContent = v;
-    else e.setAttribute(k, v);
-  }
-  e.append(...children);
-  return e;
-}
 
 export function prefersReducedMotion() {
   return !!window.matchMedia?.("(prefers-reduced-motion: reduce)").matches;

@@ -4,26 +4,7 @@
 import css from "./player.css?inline";
 import { mountPlayers, installPageShortcuts } from "./controller.js";
 import { attachCounter, revealResult } from "./demo_ui.js";
-
-function injectStyle() {
-  if (document.getElementById("motioneval-player-css")) return;
-  const style = document.createElement("style");
-  style.id = "motioneval-player-css";
-  style.textContent = css;
-  document.head.append(style);
-}
-
-function h(tag, attrs = {}, ...children) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (v === null || v === undefined || v === false) continue;
-    if (k === "text") e.textContent = v;
-    else if (k === "on") for (const [ev, fn] of Object.entries(v)) e.addEventListener(ev, fn);
-    else e.setAttribute(k, v === true ? "" : v);
-  }
-  for (const c of children) if (c) e.append(c);
-  return e;
-}
+import { injectStyle, el as h } from "./dom.js";
 
 function csrf() {
   const m = document.cookie.match(/(?:^|;\s*)csrftoken=([^;]+)/);
@@ -291,7 +272,7 @@ async function checkHealth() {
 }
 
 function start() {
-  injectStyle();
+  injectStyle(css);
   const config = document.getElementById("demo-config");
   window.MotionEvalDemo = { ...(config ? JSON.parse(config.textContent) : { urls: {} }), api, follow, renderResult };
   for (const form of document.querySelectorAll("form[data-generate]")) setUpGenerate(form);

@@ -4,17 +4,10 @@ import css from "./player.css?inline";
 import { mountPlayers, installPageShortcuts } from "./controller.js";
 import { RankingWidget } from "./ranking.js";
 import { pageRecorder } from "./events.js";
-
-function injectStyle() {
-  if (document.getElementById("motioneval-player-css")) return;
-  const style = document.createElement("style");
-  style.id = "motioneval-player-css";
-  style.textContent = css;
-  document.head.append(style);
-}
+import { injectStyle } from "./dom.js";
 
 export function mountAll(root = document) {
-  injectStyle();
+  injectStyle(css);
   const controllers = mountPlayers(root);
   const forms = [...root.querySelectorAll("form[data-ranking-form]:not([data-ranking-ready])")].map((form) => {
     form.dataset.rankingReady = "";
