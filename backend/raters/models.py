@@ -102,6 +102,9 @@ class Task(models.Model):
     # The rater's answer as display indices, most to least preferred, and the same as candidate ids.
     ranking = models.JSONField(null=True, blank=True)
     ranked_candidates = models.JSONField(null=True, blank=True)
+    # {criterion_key: answer} for every criterion of the study's protocol (backend/raters/answers.py): a ranking
+    # (as `ranking` above), or {"verdict": "pick"|"same"|"all_good"|"all_bad", "pick": display index or null}.
+    answer = models.JSONField(null=True, blank=True)
     status = models.CharField(max_length=30, choices=Status.choices, default=Status.PENDING, db_index=True)
     status_reason = models.TextField(blank=True)
     # Client-side record from the ranking widget: touched flag, play/pause/scrub events, share played.

@@ -157,6 +157,24 @@ class Study(models.Model):
                                 "grammar; the model's own words are kept beside them in the exports and results. "
                                 "Applies to captions generated from now on.")
 
+    # What a task asks (docs/platform.md, "Protocols"); backend/raters/answers.py is the one reader of these.
+    class Protocol(models.TextChoices):
+        RANKING = "ranking", "Ranking (every candidate, most to least preferred)"
+        PAIRWISE = "pairwise", "Pairwise (A or B, about the same, both bad)"
+        BEST_OF_N = "best_of_n", "Best of N (choose one of 2–4, all good, all bad)"
+
+    protocol = models.CharField(max_length=20, choices=Protocol.choices, default=Protocol.RANKING)
+    shown_per_task = models.PositiveSmallIntegerField(
+        null=True, blank=True, validators=[MinValueValidator(2), MaxValueValidator(4)],
+        help_text="Best of N: candidates shown side by side per task, 2–4 (empty: 4, or fewer when an item has "
+                  "fewer). Ranking shows every candidate; pairwise always shows 2.")
+    # [{"key": slug, "question": text}, ...]; [] is one implicit criterion "overall". Two or more: per-criterion.
+    criteria = models.JSONField(default=list, blank=True)
+    # A protocol twin of another study (same items and candidates), for mixed designs.
+    compare_with = models.ForeignKey("self", null=True, blank=True, on_delete=models.SET_NULL, related_name="compared_by")
+    adaptive_allocation = models.BooleanField(
+        default=False, help_text="Give the next tasks to the items whose comparisons are least settled (issue 20).")
+
     # Qualification ("master"): pass the quiz built from gold items, or an approval record.
     requires_qualification = models.BooleanField(default=False)
     quiz_size = models.PositiveSmallIntegerField(default=3)
