@@ -3,7 +3,7 @@ read it with one non-blocking lookup instead of a broadcast that waits on every 
 
 Key ``<installation>:workers:<hostname>`` holds JSON ``{"worker", "queues", "checkpoints", "root", "pid", "at"}``
 and expires after ``TTL`` seconds, so a killed worker drops out by itself. The backend reads these keys
-(backend/workers.py) and writes the same record for its web workers; docs/generation.md has the contract.
+(backend/broker.py) and writes the same record for its web workers; docs/generation.md has the contract.
 """
 from __future__ import annotations
 

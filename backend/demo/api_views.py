@@ -10,7 +10,8 @@ from django.http import JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.views.decorators.http import require_GET, require_POST
 
-from backend import workers
+from backend import broker
+from backend.broker import QueueUnavailable
 from backend.demo import fairuse, jobs
 from backend.demo.clips import npy_bytes, store_clip
 from backend.demo.fairuse import Refused
@@ -18,7 +19,6 @@ from backend.demo.models import DemoRequest, Upload
 from backend.demo.present import request_json
 from backend.demo.uploads import UploadError, motion_from_upload
 from backend.studies.models import MotionClip
-from backend.workers import QueueUnavailable
 
 MAX_SAMPLES = 3  # worker/demo_tasks.py's cap, which the backend may not import (tests/unit/test_shared_limits.py)
 MAX_TEXTS = 5  # prompt variants: a prompt and up to four edits
@@ -57,11 +57,11 @@ def checkpoint_choices(kind: str) -> list[str]:
     the configured default first; only the default when no worker runs."""
     default = settings.DEMO_T2M_CHECKPOINT if kind == "text2motion" else settings.DEMO_M2T_CHECKPOINT
     try:
-        inv = workers.inventory()
+        inv = broker.inventory()
     except Exception:  # noqa: BLE001 - no broker: offer the default only
         inv = {}
     kinds = ("text2motion", "text2motion_transformer", "t2mgpt") if kind == "text2motion" else ("motion2text",)
-    names = sorted({c["name"] for e in inv.values() if workers.INTERACTIVE in e.get("queues", ())
+    names = sorted({c["name"] for e in inv.values() if broker.INTERACTIVE in e.get("queues", ())
                     for c in e.get("checkpoints") or [] if c.get("kind") in kinds})
     return [default] + [n for n in names if n != default]
 

@@ -14,7 +14,7 @@ from celery.result import AsyncResult
 from django.db import transaction
 from django.utils import timezone
 
-from backend import workers
+from backend import broker
 from backend.celery import app
 from backend.demo.models import DemoMotion, DemoRequest
 from backend.generation import jobs as generation
@@ -25,7 +25,7 @@ TASKS = {DemoRequest.Kind.GENERATE: "demo.generate", DemoRequest.Kind.DESCRIBE: 
          DemoRequest.Kind.TOKENS: "demo.token_gallery"}
 STALL_SECONDS = 10  # waiting longer than this with no interactive worker alive: say the workers are down
 WORKERS_DOWN = ("The model workers are not running right now, so nothing can be generated. Your request is "
-                "kept and runs as soon as they are back; " + workers.start_hint(workers.INTERACTIVE) + ".")
+                "kept and runs as soon as they are back; " + broker.start_hint(broker.INTERACTIVE) + ".")
 REFUSED_DOWN = ("The demo's model worker is not running right now, so nothing can be generated. Please try "
                 "again in a minute.")
 
@@ -42,16 +42,16 @@ def cached(kind: str, params: dict) -> DemoRequest | None:
 
 def workers_up() -> bool:
     """Whether an interactive worker is alive (the worker inventory: one Redis read, no broadcast)."""
-    return bool(workers.on_queue(workers.INTERACTIVE))
+    return bool(broker.on_queue(broker.INTERACTIVE))
 
 
 def submit(kind: str, params: dict, visitor: str, *, notices=(), source=None, task_kwargs=None) -> DemoRequest:
     """Create the request and its job. Raises QueueUnavailable (nothing stored) when Redis is down."""
     kwargs = task_kwargs if task_kwargs is not None else params
     try:
-        job = generation.start_request(TASKS[kind], kwargs, queue=workers.INTERACTIVE)
+        job = generation.start_request(TASKS[kind], kwargs, queue=broker.INTERACTIVE)
     except generation.ServiceUnavailable as exc:
-        raise workers.QueueUnavailable(str(exc)) from exc
+        raise broker.QueueUnavailable(str(exc)) from exc
     req = DemoRequest.objects.create(kind=kind, key=request_key(kind, params), params=params, visitor=visitor,
                                      notices=list(notices), source=source, job=job)
     if job.state == GenerationJob.State.FAILED:  # the message could not be sent: say so now

@@ -11,6 +11,7 @@ from django.shortcuts import get_object_or_404, render
 from django.urls import reverse
 from django.views.decorators.http import require_GET, require_POST
 
+from backend.broker import QueueUnavailable
 from backend.demo import jobs, tokens
 from backend.demo.fairuse import visitor_id
 from backend.demo.gallery import gallery
@@ -19,7 +20,6 @@ from backend.demo.present import clip_json, request_json
 from backend.studies import previews
 from backend.studies.clip_views import IMMUTABLE
 from backend.studies.models import MotionClip
-from backend.workers import QueueUnavailable
 from worker.motion import clip_format
 from worker.motion.bvh import joints_to_bvh
 from worker.motion.features import joints_to_features

@@ -6,7 +6,7 @@ import time
 from django.db import connection
 from django.shortcuts import render
 
-from backend import workers
+from backend import broker
 from worker import celery_config as celery_settings
 
 
@@ -20,9 +20,9 @@ def _timed(fn):
 
 
 def _redis() -> dict:
-    info = workers._redis().info("server")
+    info = broker._redis().info("server")
     return {"version": info.get("redis_version"), "installation": celery_settings.INSTALLATION,
-            "waiting": workers.queue_lengths()}
+            "waiting": broker.queue_lengths()}
 
 
 def _database() -> dict:
@@ -36,19 +36,19 @@ def _database() -> dict:
 def _workers() -> dict:
     """{queue: [{name, checkpoints, root, seen_s}]} for every work class, from the inventory."""
     now = time.time()
-    by_queue = {q: [] for q in workers.QUEUES}
-    for name, e in sorted(workers.inventory().items()):
+    by_queue = {q: [] for q in broker.QUEUES}
+    for name, e in sorted(broker.inventory().items()):
         for q in e.get("queues", ()):
             entry = {"name": name, "seen_s": round(max(0.0, now - float(e.get("at") or now)), 1)}
-            if q in (workers.INTERACTIVE, workers.BATCH):
+            if q in (broker.INTERACTIVE, broker.BATCH):
                 entry["checkpoints"] = e.get("checkpoints") or []
                 entry["root"] = e.get("root", "")
             by_queue.setdefault(q, []).append(entry)
     return {"queues": by_queue}
 
 
-CLASSES = {workers.INTERACTIVE: "the visitor demo", workers.BATCH: "study generation", workers.RENDER: "previews",
-           workers.WEB: "storing results, aggregation"}
+CLASSES = {broker.INTERACTIVE: "the visitor demo", broker.BATCH: "study generation", broker.RENDER: "previews",
+           broker.WEB: "storing results, aggregation"}
 
 
 def report() -> dict:

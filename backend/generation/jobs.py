@@ -16,7 +16,7 @@ from celery.result import AsyncResult
 from django.db import transaction
 from django.utils import timezone
 
-from backend import workers
+from backend import broker
 from backend.celery import app
 from backend.generation.models import GenerationBatch, GenerationJob
 from backend.generation.systems import TASK_FOR
@@ -97,7 +97,7 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
     with transaction.atomic():
         job = GenerationJob.objects.create(requested_by=user, study=study, system=system,
                                            task_name=TASK_FOR[system.generator], checkpoint=system.checkpoint,
-                                           params=params, queue=workers.BATCH, total=len(items))
+                                           params=params, queue=broker.BATCH, total=len(items))
         for k in range(0, len(items), BATCH_SIZE):
             GenerationBatch.objects.create(job=job, index=k // BATCH_SIZE,
                                            request_ids=[str(i.pk) for i in items[k:k + BATCH_SIZE]])
@@ -106,7 +106,7 @@ def start_for_study(study: Study, system: System, user=None) -> GenerationJob | 
     return job
 
 
-def start_request(task_name: str, kwargs: dict, *, checkpoint: str = "", queue: str = workers.INTERACTIVE,
+def start_request(task_name: str, kwargs: dict, *, checkpoint: str = "", queue: str = broker.INTERACTIVE,
                   user=None) -> GenerationJob:
     """A job without a study (the visitor demo): one batch that sends ``task_name(**kwargs)``; its result lands in
     ``job.outputs[0]`` once the web queue has stored it. Raises ServiceUnavailable when Redis is away."""
@@ -142,12 +142,12 @@ def send_batches(job: GenerationJob, batches):
     """Send each batch as one message; a broker failure marks the unsent batches failed (retry resends)."""
     for batch in batches:
         try:
-            result = workers.send(job.task_name, kwargs=batch_kwargs(job, batch), queue=job.queue,
+            result = broker.send(job.task_name, kwargs=batch_kwargs(job, batch), queue=job.queue,
                                   link=app.signature("generation.store_batch", kwargs={"batch_id": batch.pk},
                                                      queue="web"),
                                   link_error=app.signature("generation.batch_failed",
                                                            kwargs={"batch_id": batch.pk}, queue="web"))
-        except workers.QueueUnavailable as exc:
+        except broker.QueueUnavailable as exc:
             GenerationBatch.objects.filter(pk=batch.pk).update(state=GenerationBatch.State.FAILED,
                                                                error=f"{UNAVAILABLE}: {exc}")
             continue
@@ -232,8 +232,8 @@ def status(job: GenerationJob) -> dict:
     warning = ""
     if job.is_active and service["available"] and not started:
         waited = (timezone.now() - job.created_at).total_seconds()
-        if waited > STALL_SECONDS and not workers.on_queue(job.queue):
-            warning = f"No {job.queue} worker is running, so the job is waiting: {workers.start_hint(job.queue)}."
+        if waited > STALL_SECONDS and not broker.on_queue(job.queue):
+            warning = f"No {job.queue} worker is running, so the job is waiting: {broker.start_hint(job.queue)}."
     end = job.finished_at or timezone.now()
     return {
         "job": str(job.uid), "state": job.state, "task": job.task_name, "queue": job.queue, "checkpoint": job.checkpoint,

@@ -28,7 +28,7 @@ class GenerationJob(models.Model):
     study = models.ForeignKey(Study, null=True, blank=True, on_delete=models.CASCADE, related_name="generation_jobs")
     system = models.ForeignKey(System, null=True, blank=True, on_delete=models.PROTECT, related_name="generation_jobs")
     task_name = models.CharField(max_length=40)  # worker.generate / worker.describe, or a demo.* task
-    # The work class's queue (backend/workers.py): a study's job is batch work, a visitor's is interactive.
+    # The work class's queue (backend/broker.py): a study's job is batch work, a visitor's is interactive.
     queue = models.CharField(max_length=20, default="batch")
     checkpoint = models.CharField(max_length=200)
     params = models.JSONField(default=dict, blank=True)  # decoding arguments sent with every batch

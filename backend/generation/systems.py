@@ -1,7 +1,7 @@
 """Which built-in systems exist: the model workers say which checkpoints they hold, the backend never looks.
 
 Every model worker keeps its checkpoints (registry name, kind, data set) in the worker inventory in Redis
-(backend/workers.py); each usable checkpoint offers a few decoding presets ("TM2T beam 2", "TM2T top-k 3", …),
+(backend/broker.py); each usable checkpoint offers a few decoding presets ("TM2T beam 2", "TM2T top-k 3", …),
 each a ``System`` of kind built-in, created when first chosen (or by ``manage.py register_builtin_systems``).
 The registry's default checkpoints (the shipped demo models) get the plain names; others carry their
 checkpoint name in brackets.
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from backend import workers
+from backend import broker
 from backend.studies.models import Study, System
 
 GENERATORS = {"motion2text": (System.Generator.MOTION2TEXT,), "text2motion": (System.Generator.TEXT2MOTION,),
@@ -53,10 +53,10 @@ class Offer:
         return f"{self.checkpoint}|{self.name}"
 
 
-def worker_checkpoints(queue: str = workers.BATCH) -> dict[str, dict]:
+def worker_checkpoints(queue: str = broker.BATCH) -> dict[str, dict]:
     """{worker name: its inventory entry} for the live model workers on ``queue`` (a study's generation runs on
     the batch queue, the demo's on the interactive one). One Redis read; raises redis' error when it is away."""
-    inv = workers.inventory()
+    inv = broker.inventory()
     return {name: e for name, e in inv.items() if queue in e.get("queues", ()) and isinstance(e.get("checkpoints"), list)}
 
 

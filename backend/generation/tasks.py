@@ -40,8 +40,8 @@ _heartbeat: list = []
 
 @signals.worker_ready.connect
 def _start_heartbeat(sender=None, **_):
-    """Web workers appear in the worker inventory too (backend/workers.py), so /health/ can show them."""
-    from backend.workers import Heartbeat
+    """Web workers appear in the worker inventory too (backend/broker.py), so /health/ can show them."""
+    from backend.broker import Heartbeat
 
     _heartbeat.append(Heartbeat(sender.hostname, [q.name for q in sender.task_consumer.queues]).start())
 

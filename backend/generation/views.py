@@ -4,7 +4,7 @@ from django.http import Http404, JsonResponse
 from django.shortcuts import redirect
 from django.views.decorators.http import require_GET, require_POST
 
-from backend import workers
+from backend import broker
 from backend.generation import jobs, systems
 from backend.generation.models import GenerationJob
 from backend.studies import access
@@ -32,7 +32,7 @@ def panel_context(study: Study) -> dict:
     ctx["generation_offers"] = [{"offer": o, "lacking": lacking[o.key]} for o in offers]
     if not inventories and not ctx["generation_message"]:
         ctx["generation_message"] = ("No batch worker is running right now; jobs you start wait in the queue until one "
-                                     f"does ({workers.start_hint(workers.BATCH)}).")
+                                     f"does ({broker.start_hint(broker.BATCH)}).")
     return ctx
 
 

@@ -12,10 +12,10 @@ from django.template import engines
 from django.urls import reverse
 from django.views.decorators.http import require_http_methods, require_POST
 
+from backend.broker import QueueUnavailable
 from backend.studies import access, player_markup, previews
 from backend.studies.access import clip_view, researcher_required
 from backend.studies.models import MotionClip
-from backend.workers import QueueUnavailable
 from worker.motion import clip_format
 
 IMMUTABLE = "public, max-age=31536000, immutable"

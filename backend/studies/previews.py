@@ -36,7 +36,7 @@ from django.db import transaction
 from django.db.models import Case, IntegerField, Q, Value, When
 from django.utils import timezone
 
-from backend import workers
+from backend import broker
 from backend.celery import app
 from backend.studies.models import MotionClip
 
@@ -122,12 +122,12 @@ def _ready_first(clips):
 
 
 def request_preview(clip, formats=FORMATS, size: int = 480) -> AsyncResult:
-    """Send the render now (raises workers.QueueUnavailable) and record it on the clip as queued."""
+    """Send the render now (raises broker.QueueUnavailable) and record it on the clip as queued."""
     unknown = set(formats) - set(FORMATS)
     if unknown:
         raise ValueError(f"unknown preview formats: {sorted(unknown)}")
-    result = workers.send(TASK_NAME, args=[clip.joints.name, clip.skeleton, preview_prefix(clip)],
-                          kwargs={"formats": list(formats), "size": int(size)}, queue=workers.RENDER)
+    result = broker.send(TASK_NAME, args=[clip.joints.name, clip.skeleton, preview_prefix(clip)],
+                          kwargs={"formats": list(formats), "size": int(size)}, queue=broker.RENDER)
     _record(clip, State.QUEUED, task_id=result.id, requested_at=timezone.now())
     return result
 
@@ -172,7 +172,7 @@ def queue_preview(clip, *, force: bool = False) -> str:
 def _send(clip) -> str:
     try:
         request_preview(clip)
-    except workers.QueueUnavailable as exc:
+    except broker.QueueUnavailable as exc:
         _record(clip, State.FAILED, error=f"The preview was not queued: {exc}.")
     return clip.preview_state
 
@@ -233,9 +233,9 @@ def preview_status(clip) -> dict:
             status["done"], status["total"] = int(info.get("done", 0)), int(info.get("total", 0))
         elif state == "PENDING" and clip.preview_requested_at and (
                 timezone.now() - clip.preview_requested_at).total_seconds() > STALL_SECONDS \
-                and not workers.on_queue(workers.RENDER):
+                and not broker.on_queue(broker.RENDER):
             status["error"] = ("No render worker is running, so the render is still waiting: "
-                               f"{workers.start_hint(workers.RENDER)}.")
+                               f"{broker.start_hint(broker.RENDER)}.")
     return status
 
 

@@ -27,7 +27,7 @@ def sent(monkeypatch):
         messages.append(SimpleNamespace(name=name, args=list(args), kwargs=kwargs or {}, queue=queue))
         return SimpleNamespace(id=f"task-{len(messages)}")
 
-    monkeypatch.setattr(previews.workers, "send", send)
+    monkeypatch.setattr(previews.broker, "send", send)
     monkeypatch.setattr(previews, "_task_state", lambda task_id: ("PENDING", None))
     return messages
 

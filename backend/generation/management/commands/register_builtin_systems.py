@@ -6,7 +6,7 @@ import time
 
 from django.core.management.base import BaseCommand, CommandError
 
-from backend import workers
+from backend import broker
 from backend.generation import systems
 
 
@@ -27,7 +27,7 @@ class Command(BaseCommand):
                 break
             time.sleep(1)
         if not inventories:
-            raise CommandError(f"no batch worker is running; {workers.start_hint(workers.BATCH)}")
+            raise CommandError(f"no batch worker is running; {broker.start_hint(broker.BATCH)}")
         made = []
         for offer in systems.offers(inventories):
             try:

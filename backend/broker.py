@@ -1,4 +1,6 @@
-"""What the backend knows about the workers: the inventory they keep in Redis (no torch here, no broadcasts).
+"""The backend's side of the broker (Redis): sending tasks by name to a work class's queue, and reading the
+worker inventory the workers keep there (no torch here, no broadcasts). Not to be confused with the `worker/`
+package, the processes on the other side.
 
 Every worker process writes ``<installation>:workers:<hostname>`` every few seconds (worker/inventory.py for
 the model workers, ``Heartbeat`` below for the web workers) with the queues it consumes and the checkpoints it
