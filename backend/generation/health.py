@@ -7,6 +7,7 @@ from django.db import connection
 from django.shortcuts import render
 
 from backend import broker
+from backend.studies import access
 from worker import celery_config as celery_settings
 
 
@@ -65,7 +66,7 @@ def report() -> dict:
 
 def health(request, fmt=None):
     body = report()
-    if not (request.user.is_authenticated and request.user.is_staff):  # file paths are for researchers only
+    if not access.is_researcher(request.user):  # file paths are for researchers only
         for found in body["workers"].get("queues", {}).values():
             for w in found:
                 w.pop("root", None)
