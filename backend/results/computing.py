@@ -9,13 +9,16 @@ Settings (Django settings or environment variables of the same name):
 """
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import time
 
+import numpy as np
 from django.conf import settings
 from django.utils import timezone
 
+from . import protocols
 from .aggregation import analyse, clean, plackett_luce, rater_aware
 from .figures import render_all
 from .loading import EXCLUDED_STATUSES, StudyData, load_study
@@ -61,15 +64,29 @@ def rater_aware_payload(sd: StudyData, payload: dict) -> dict | None:
 
 
 def load(study) -> StudyData:
-    return load_study(study, analysis_params(study))
+    """The study's data, with its protocol twins' (mixed designs): their data changes the results too."""
+    sd = load_study(study, analysis_params(study))
+    sd.twins = [load_study(t, analysis_params(t)) for t in protocols.twins(study)]
+    if sd.twins:
+        sd.fingerprint = hashlib.sha256("|".join([sd.fingerprint] + [t.fingerprint for t in sd.twins]).encode()).hexdigest()
+    return sd
 
 
 def compute_payload(sd: StudyData, progress=None) -> dict:
     """The analysis plus the labels the page and exports need (all JSON)."""
     p = sd.params
     labels = [s.name for s in sd.systems] or ["(no systems yet)"]
-    payload = analyse(sd.data, labels=labels, n_boot=p["n_boot"], scheme=p["scheme"], seed=p["seed"], level=p["level"],
-                      alpha_test=p["alpha_test"], metrics=sd.metrics, progress=progress)
+    choice = protocols.is_choice(sd.study)
+    # A choice protocol has no rankings: the ranking analysis runs on none, and its section replaces it.
+    data = sd.data.subset(np.zeros(sd.data.m, dtype=bool)) if choice else sd.data
+    payload = analyse(data, labels=labels, n_boot=p["n_boot"], scheme=p["scheme"], seed=p["seed"], level=p["level"],
+                      alpha_test=p["alpha_test"], metrics=None if choice else sd.metrics, progress=progress)
+    payload["protocol_results"] = protocols.payload(sd, sd.twins)
+    if choice:
+        payload["messages"] = [m for m in payload["messages"] if m["key"] != "no_rankings"]
+        payload["metrics"] = payload["protocol_results"]["metrics"]
+        payload["n_raters"] = len(np.unique(sd.data.raters)) if sd.data.m else 0
+        payload["n_items"] = len(np.unique(sd.data.items)) if sd.data.m else 0
     payload["systems_meta"] = [{"id": s.id, "name": s.name, "kind": s.kind, "kind_label": s.get_kind_display()}
                                for s in sd.systems]
     payload["items_meta"] = [{"id": it.id, "external_id": it.external_id} for it in sd.items]

@@ -49,6 +49,13 @@ class StudyData:
     metrics: list            # [{name, higher_is_better, item (n_items, n), system (n,) or None, n_values}]
     fingerprint: str = ""
     params: dict = field(default_factory=dict)
+    # Per accepted row, for the protocols beyond the ranking (backend/results/protocols.py): the task's stored
+    # answer and shown candidate ids; and every candidate's systems (merged ones: all of them) and system index.
+    answers: list = field(default_factory=list)
+    shown_ids: list = field(default_factory=list)
+    groups: dict = field(default_factory=dict)
+    cand_sys: dict = field(default_factory=dict)
+    twins: list = field(default_factory=list)  # StudyData of the protocol twins (mixed designs), when loaded
 
     @property
     def n_accepted(self) -> int:
@@ -87,7 +94,7 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
 
     tasks = Task.objects.filter(assignment__study=study).order_by("id").values_list(
         "id", "assignment_id", "item_id", "purpose", "status", "shown_order", "ranking", "ranked_candidates",
-        "first_served_at", "submitted_at")
+        "first_served_at", "submitted_at", "answer")
     status_counts: Counter = Counter()
     per_rater: dict = defaultdict(Counter)
     attention: dict = defaultdict(lambda: {"passed": 0, "failed": 0, "pending": 0})
@@ -95,10 +102,11 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
     rows, raters_col, items_col, shown_col, secs, task_ids = [], [], [], [], [], []
     fp = hashlib.sha256()
     fp.update(json.dumps(sorted([c, g] for c, g in merged.items() if len(g) > 1)).encode())
-    ties_col = []
-    for (tid, aid, iid, purpose, status, shown, ranking, ranked, t0, t1) in tasks:
+    ties_col, answers_col, shown_ids = [], [], []
+    fp.update(json.dumps([study.protocol, study.criteria, study.compare_with_id]).encode())
+    for (tid, aid, iid, purpose, status, shown, ranking, ranked, t0, t1, answer) in tasks:
         r = rater_of_assignment[aid]
-        fp.update(json.dumps([tid, status, purpose, review[aid], ranked, ranking, shown]).encode())
+        fp.update(json.dumps([tid, status, purpose, review[aid], ranked, ranking, shown, answer]).encode())
         if purpose == Task.Purpose.ATTENTION or (purpose == Task.Purpose.RATING and iid not in item_index):
             if status == Task.Status.ACCEPTED:
                 attention[r]["passed"] += 1
@@ -123,6 +131,8 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
         items_col.append(item_index[iid])
         secs.append(_seconds(t0, t1))
         task_ids.append(tid)
+        answers_col.append(answer)
+        shown_ids.append(list(shown or []))
 
     n = max(len(systems), 1)
     m = len(rows)
@@ -147,7 +157,8 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
     return StudyData(study=study, systems=systems, items=items, raters=raters, assignments=assignments, data=data,
                      task_ids=task_ids, status_counts=dict(status_counts), attention=dict(attention),
                      per_rater_status={k: dict(v) for k, v in per_rater.items()}, metrics=metrics,
-                     fingerprint=fp.hexdigest(), params=params)
+                     fingerprint=fp.hexdigest(), params=params, answers=answers_col, shown_ids=shown_ids,
+                     groups=merged, cand_sys=cand_sys)
 
 
 def candidate_groups(cands) -> dict:
