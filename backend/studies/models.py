@@ -174,6 +174,9 @@ class Study(models.Model):
     compare_with = models.ForeignKey("self", null=True, blank=True, on_delete=models.SET_NULL, related_name="compared_by")
     adaptive_allocation = models.BooleanField(
         default=False, help_text="Give the next tasks to the items whose comparisons are least settled (issue 20).")
+    # Written by the results app after each refit of an adaptive study (backend/results/allocation.py):
+    # {"systems": {system id: overlap score}, "n_rankings": ratings the refit used}; read by backend/raters/adaptive.py.
+    allocation_scores = models.JSONField(default=dict, blank=True, editable=False)
 
     # Qualification ("master"): pass the quiz built from gold items, or an approval record.
     requires_qualification = models.BooleanField(default=False)
