@@ -22,9 +22,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.demo.models import build_demo_root, shipped_demo_models
-from tests.gen_services import start_web_worker
-from tests.services import MODEL_QUEUES, free_port, point_app_at, start_redis, start_worker, stop
+from tests.fixtures.services import (
+    MODEL_QUEUES,
+    free_port,
+    point_app_at,
+    start_redis,
+    start_web_worker,
+    start_worker,
+    stop,
+)
+from tests.fixtures.tiny_models import build_demo_root, shipped_demo_models
 
 ARGS = ["--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 MEASURE = """async ([seed, samples]) => {

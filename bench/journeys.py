@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.demo import ARGS, MEASURE, load_average, pct
-from tests.services import free_port, live_workers
+from tests.fixtures.services import free_port, live_workers
 
 TEXTS = ["a person walks forward", "a person jumps twice", "someone waves with the right hand",
          "a person turns left", "a man squats down", "a person runs in a circle", "a person kicks with the left leg",

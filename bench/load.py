@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.rater_load import Stack, ledger, run_raters
+from tests.fixtures.stack import Stack, ledger, run_raters
 
 
 def pct(values: list[float], q: float) -> float:

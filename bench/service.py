@@ -39,7 +39,7 @@ os.environ.pop("DATABASE_URL", None)
 def checkpoints(args) -> tuple[Path | None, str, str, str]:
     """(root for the workers, m2t name, t2m name, what they are): the shipped demo models, else random-weight
     checkpoints of the demo configuration (or --models tiny / paper)."""
-    from tests import tiny_models
+    from tests.fixtures import tiny_models
     from worker.tm2t import registry
 
     if args.models in ("demo", "paper"):
@@ -80,8 +80,7 @@ def main():
     from django.db import connection
 
     from backend.celery import app as web_app
-    from tests.gen_services import database_url, start_models_worker, start_web_worker, stop
-    from tests.services import start_redis
+    from tests.fixtures.services import database_url, start_models_worker, start_redis, start_web_worker, stop
 
     rproc, url = start_redis(TMP)
     procs = [start_web_worker(url, database_url(connection), TMP / "media", TMP / "web.log")]
@@ -97,27 +96,17 @@ def main():
 
 
 def _study(kind: str, n: int, tag: str):
-    import io
+    from backend.studies.models import Item, Study
+    from tests.fixtures.accounts import researcher
+    from tests.fixtures.clips import clip_joints, make_clip
+    from tests.fixtures.studies import make_study
 
-    import numpy as np
-    from django.contrib.auth import get_user_model
-    from django.core.files.base import ContentFile
-
-    from backend.studies.models import Item, MotionClip, Study
-    from tests import tiny_models
-
-    user = get_user_model().objects.get_or_create(username="bench", defaults={"is_staff": True})[0]
-    study = Study.objects.create(owner=user, slug=f"{tag}-{kind[:3]}-{n}-{time.monotonic_ns()}", title=tag, kind=kind)
+    study = make_study(owner=researcher("bench"), slug=f"{tag}-{kind[:3]}-{n}-{time.monotonic_ns()}", title=tag, kind=kind)
     texts, clips = [], []
     for i in range(n):
         if kind == Study.Kind.CAPTION_RANKING:
-            joints = tiny_models.clip_joints(i, frames=80)
-            buf = io.BytesIO()
-            np.save(buf, joints, allow_pickle=False)
-            clip = MotionClip(n_frames=80, n_joints=22, fps=20, sha256=f"{i:064d}")
-            clip.joints.save(f"b{i}.npy", ContentFile(buf.getvalue()), save=False)
-            clip.save()
-            Item.objects.create(study=study, external_id=f"m{i}", motion=clip)
+            joints = clip_joints(i, frames=80)
+            Item.objects.create(study=study, external_id=f"m{i}", motion=make_clip(joints=joints, source="bench"))
             clips.append(joints)
         else:
             text = ["a person walks forward", "a man turns left and jumps", "the person waves a hand",
@@ -172,7 +161,7 @@ def bare(kind: str, checkpoint: str, texts, clips, seed: int) -> float:
 
 def run(web_app, m2t, t2m, sizes, url, root, procs):
     from backend.studies.models import Study
-    from tests.gen_services import start_models_worker
+    from tests.fixtures.services import start_models_worker
 
     cases = [(Study.Kind.CAPTION_RANKING, "motion2text", m2t, "captions"),
              (Study.Kind.MOTION_RANKING, "text2motion", t2m, "motions")]

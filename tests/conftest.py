@@ -42,7 +42,7 @@ def _no_preview_renders(settings):
 
 
 # The demo's fixtures (a worker with tiny demo checkpoints), used by its integration and e2e tests.
-pytest_plugins = ["tests.demo.fixtures"]
+pytest_plugins = ["tests.fixtures.demo_services"]
 
 
 @pytest.fixture(scope="session")

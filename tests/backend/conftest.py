@@ -1,8 +1,8 @@
 """Fixtures of the backend layer: media and import staging in a temporary folder, the researcher account,
-a client logged in as the researcher, and empty studies."""
+a client logged in as the researcher, and empty studies (builders in tests/fixtures/)."""
 import pytest
 
-from tests.backend import factories
+from tests.fixtures import accounts, studies
 
 
 @pytest.fixture(autouse=True)
@@ -13,7 +13,7 @@ def _media(settings, tmp_path):
 
 @pytest.fixture
 def researcher(db):
-    return factories.researcher()
+    return accounts.researcher()
 
 
 @pytest.fixture
@@ -25,4 +25,4 @@ def rc(client, researcher):
 
 @pytest.fixture
 def make_study(researcher):
-    return factories.make_study
+    return studies.make_study

@@ -6,7 +6,7 @@ import pytest
 from django.conf import settings
 from django.test import Client
 
-from tests.backend import factories
+from tests.fixtures import accounts
 
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 
@@ -43,7 +43,7 @@ def screenshot(page):
 
 @pytest.fixture
 def researcher(db):
-    return factories.researcher()
+    return accounts.researcher()
 
 
 @pytest.fixture

@@ -11,8 +11,9 @@ from playwright.sync_api import expect
 from backend.raters import clock
 from backend.results.demo import build_demo_study
 from backend.studies.models import Study
-from tests.backend.raters.helpers import live_study as make_study
 from tests.e2e.a11y import axe_violations, vnu_errors
+from tests.fixtures import accounts
+from tests.fixtures.studies import live_study as make_study
 
 pytestmark = pytest.mark.django_db(transaction=True)
 PLAYERS_SETTLED = ("() => window.__motionPlayers && window.__motionPlayers.length >= 1 && "
@@ -42,7 +43,7 @@ def product(settings, tmp_path, django_user_model):
                      title="Which description fits the motion?")
     mot = make_study(kind=Study.Kind.MOTION_RANKING, slug="mot", n_items=2, items_per_assignment=1,
                      ratings_per_item=1, invite_token="inv", title="Which motion fits the description?")
-    user = django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    user = accounts.researcher("ada")
     Study.objects.filter(pk__in=[cap.pk, mot.pk]).update(owner=user)  # the walk sees them as their owner
     cap.refresh_from_db()
     build_demo_study(user, slug="demo", n_items=6, raters_per_item=2, seed=3)

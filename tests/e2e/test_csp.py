@@ -5,7 +5,7 @@ import pytest
 from playwright.sync_api import expect
 
 from backend.raters import clock
-from tests.backend.raters.helpers import live_study
+from tests.fixtures.studies import live_study
 
 # A function, not a string: Playwright evaluates a string predicate with eval(), which the policy forbids.
 PLAYERS_READY = ("() => window.__motionPlayers && window.__motionPlayers.length >= 1 && "

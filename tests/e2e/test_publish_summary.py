@@ -9,9 +9,9 @@ from playwright.sync_api import expect
 from backend.raters import clock
 from backend.studies.duplicates import merge_duplicates
 from backend.studies.models import Item, Study, System
-from tests.backend import factories
-from tests.backend.raters.helpers import live_study
 from tests.e2e.a11y import axe_violations, vnu_errors
+from tests.fixtures import accounts
+from tests.fixtures.studies import live_study, make_study
 
 pytestmark = pytest.mark.django_db(transaction=True)
 
@@ -34,8 +34,8 @@ def study(transactional_db, settings, tmp_path):
 
 def log_in(page, base):
     page.goto(f"{base}/studies/")
-    page.fill("#id_username", factories.RESEARCHER)
-    page.fill("#id_password", factories.RESEARCHER_PASSWORD)
+    page.fill("#id_username", accounts.RESEARCHER)
+    page.fill("#id_password", accounts.RESEARCHER_PASSWORD)
     page.keyboard.press("Enter")
     expect(page).to_have_url(f"{base}/studies/")
 
@@ -112,7 +112,7 @@ def test_refusal_then_summary_then_live_and_the_rater_sees_the_caption_once(page
 def test_a_study_without_items_says_what_generation_can_do(page, live_server, researcher):
     System.objects.create(name="TM2T beam 2", kind="builtin", generator="motion2text", checkpoint="tm2t_demo",
                           decoding={"beam": 2})
-    factories.make_study(slug="empty", title="Empty")
+    make_study(slug="empty", title="Empty")
     log_in(page, live_server.url)
     page.goto(f"{live_server.url}/studies/empty/")
     card = page.locator("#generation")

@@ -14,7 +14,8 @@ from playwright.sync_api import expect
 
 from backend.raters import clock
 from backend.raters.models import Assignment, Qualification, Task
-from tests.backend.raters.helpers import gt_first, live_study
+from tests.backend.raters.helpers import gt_first
+from tests.fixtures.studies import live_study
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS_IMG = ROOT / "docs" / "img"

@@ -16,7 +16,7 @@ from playwright.sync_api import expect
 from backend.raters import clock
 from backend.studies import previews
 from backend.studies.models import MotionClip, Study
-from tests.backend.raters.helpers import live_study as make_study
+from tests.fixtures.studies import live_study as make_study
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS_IMG = ROOT / "docs" / "img"

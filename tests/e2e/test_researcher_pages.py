@@ -5,8 +5,8 @@ import re
 import pytest
 from playwright.sync_api import expect
 
-from tests.backend import factories
 from tests.backend.studies.motion_files import fk_joints, npy_bytes, zip_bytes
+from tests.fixtures import accounts
 
 pytestmark = pytest.mark.django_db(transaction=True)
 
@@ -21,8 +21,8 @@ def test_researcher_creates_imports_and_publishes(page, live_server, researcher,
     base = live_server.url
     page.goto(f"{base}/studies/")
     expect(page).to_have_url(re.compile(r"/accounts/login/\?next=/studies/"))
-    page.fill("#id_username", factories.RESEARCHER)
-    page.fill("#id_password", factories.RESEARCHER_PASSWORD)
+    page.fill("#id_username", accounts.RESEARCHER)
+    page.fill("#id_password", accounts.RESEARCHER_PASSWORD)
     page.keyboard.press("Enter")
     expect(page.get_by_role("heading", name="No studies yet")).to_be_visible()
     screenshot("researcher-empty-list")

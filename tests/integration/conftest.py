@@ -1,9 +1,9 @@
 """Real services for integration tests: a private redis-server and a real Celery worker process for the
-`models` queue (see tests/services.py), and the PostgreSQL check of the tests that run bench/rater_load.py's
+`models` queue (see tests/fixtures/services.py), and the PostgreSQL check of the tests that run tests/fixtures/stack.py's
 Stack."""
 import pytest
 
-from tests.services import MODEL_QUEUES, point_app_at, start_redis, start_worker, stop
+from tests.fixtures.services import MODEL_QUEUES, point_app_at, start_redis, start_worker, stop
 
 
 @pytest.fixture(scope="session")
@@ -37,10 +37,10 @@ def models_worker(session_models_worker, redis_url):
 
 @pytest.fixture(scope="session")
 def postgres_server():
-    """Skip unless the PostgreSQL server that bench/rater_load.py's Stack creates its databases on answers."""
+    """Skip unless the PostgreSQL server that tests/fixtures/stack.py's Stack creates its databases on answers."""
     import psycopg
 
-    from bench.rater_load import PG_ADMIN
+    from tests.fixtures.stack import PG_ADMIN
 
     try:
         psycopg.connect(PG_ADMIN, connect_timeout=2).close()

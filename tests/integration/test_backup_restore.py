@@ -1,5 +1,5 @@
 """docs/deploying.md's backup and restore, without Docker: the same `pg_dump -Fc` / `pg_restore --clean
---if-exists --no-owner` and `tar` of the media folder, against a live installation (bench/rater_load.py's
+--if-exists --no-owner` and `tar` of the media folder, against a live installation (tests/fixtures/stack.py's
 Stack) holding real rankings. After wiping the database schema and the media folder and restoring, every
 ranking, assignment and media file is back byte for byte, and the site serves the study again."""
 import hashlib
@@ -10,7 +10,7 @@ import tarfile
 import psycopg
 import pytest
 
-from bench.rater_load import Stack, run_raters
+from tests.fixtures.stack import Stack, run_raters
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow,
               pytest.mark.skipif(shutil.which("pg_dump") is None, reason="pg_dump (postgresql-client) not installed")]

@@ -10,7 +10,7 @@ from django.core.files.storage import default_storage
 from backend.celery import app as backend_app
 from backend.studies import previews
 from backend.studies.models import MotionClip
-from tests.services import point_app_at
+from tests.fixtures.services import point_app_at
 
 pytestmark = [pytest.mark.integration, pytest.mark.django_db]
 

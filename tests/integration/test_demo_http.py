@@ -189,7 +189,7 @@ def test_workers_down_is_a_friendly_message(client, monkeypatch, tmp_path):
 
     from backend.celery import app as backend_app
     from backend.demo import jobs
-    from tests.services import free_port, point_app_at, start_redis, stop
+    from tests.fixtures.services import free_port, point_app_at, start_redis, stop
 
     proc, url = start_redis(tmp_path)  # a broker no worker listens on
     try:

@@ -7,9 +7,9 @@ from django.db import connection
 
 from backend.generation.models import GenerationJob
 from backend.studies.models import Candidate, Study, System
-from tests.gen_services import database_url, start_models_worker, start_web_worker, stop
-from tests.gen_studies import caption_study, motion_study, wait_job
-from tests.services import start_redis
+from tests.fixtures import accounts
+from tests.fixtures.services import database_url, start_models_worker, start_redis, start_web_worker, stop, wait_job
+from tests.fixtures.studies import caption_study, motion_study
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
 
@@ -30,7 +30,7 @@ def demo_service(tmp_path, settings, monkeypatch, django_user_model, client):
     rproc, url = start_redis(tmp_path)
     models = start_models_worker(url, None, tmp_path / "media", tmp_path / "models.log")
     web = start_web_worker(url, database_url(connection), tmp_path / "media", tmp_path / "web.log")
-    user = django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    user = accounts.researcher("ada")
     client.force_login(user)
     yield user
     stop(web)

@@ -5,7 +5,8 @@ import pytest
 from backend.celery import app as backend_app
 from backend.generation.models import GenerationBatch, GenerationJob
 from backend.studies.models import Item, Study, System
-from tests.services import point_app_at, start_redis, stop
+from tests.fixtures import accounts
+from tests.fixtures.services import point_app_at, start_redis, stop
 
 pytestmark = [pytest.mark.integration, pytest.mark.django_db]
 
@@ -22,7 +23,7 @@ def dead_redis(tmp_path):
 
 
 def test_redis_down_is_a_clear_message_everywhere(dead_redis, client, django_user_model):
-    user = django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    user = accounts.researcher("ada")
     client.force_login(user)
     study = Study.objects.create(owner=user, slug="down", title="Down", kind=Study.Kind.MOTION_RANKING)
     Item.objects.create(study=study, external_id="d0", text="a person walks")

@@ -8,10 +8,17 @@ from django.db import connection
 
 from backend.generation.models import GenerationBatch, GenerationJob
 from backend.studies.models import Candidate, MotionClip, Study, System
-from tests import tiny_models
-from tests.gen_services import database_url, kill_tree, start_models_worker, start_web_worker, stop
-from tests.gen_studies import caption_study, motion_study, wait_job
-from tests.services import start_redis
+from tests.fixtures import accounts, tiny_models
+from tests.fixtures.services import (
+    database_url,
+    kill_tree,
+    start_models_worker,
+    start_redis,
+    start_web_worker,
+    stop,
+    wait_job,
+)
+from tests.fixtures.studies import caption_study, motion_study
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
 
@@ -51,7 +58,7 @@ def services(models, redis_gen, paths, settings, transactional_db, request):
 
 @pytest.fixture
 def researcher(django_user_model, client):
-    user = django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    user = accounts.researcher("ada")
     client.force_login(user)
     return user
 

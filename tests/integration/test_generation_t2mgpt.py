@@ -5,7 +5,7 @@ worker, a web worker on the test database)."""
 import pytest
 
 from backend.studies.models import Candidate, System
-from tests.gen_studies import motion_study
+from tests.fixtures.studies import motion_study
 from tests.integration.test_generation_demo_models import _generate, demo_service  # noqa: F401 -- the fixture
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.django_db(transaction=True)]

@@ -12,7 +12,7 @@ from django.core.management import call_command
 from backend.celery import app as backend_app
 from backend.studies import player_markup, previews
 from backend.studies.models import MotionClip, Study
-from tests.services import point_app_at
+from tests.fixtures.services import point_app_at
 from worker.celery_config import INSTALLATION
 
 pytestmark = [pytest.mark.integration, pytest.mark.django_db(transaction=True)]

@@ -1,5 +1,5 @@
 """The compose file's processes without Docker: gunicorn under the production profile, the web-queue worker
-and a model worker on PostgreSQL and Redis (bench/rater_load.py's Stack, loopback only). The site serves
+and a model worker on PostgreSQL and Redis (tests/fixtures/stack.py's Stack, loopback only). The site serves
 with DEBUG off, its static files by whitenoise, the CSP header, the 500/404 pages of its own, and /health.json
 sees both queues' workers."""
 import json
@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from bench.rater_load import Stack
+from tests.fixtures.stack import Stack
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 

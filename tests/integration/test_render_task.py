@@ -60,7 +60,7 @@ def test_backend_request_preview_by_task_name(models_worker, redis_url, settings
     from worker.render.preview import media_root
 
     assert media_root().resolve() == settings.MEDIA_ROOT.resolve()  # both sides agree by default
-    from tests.services import point_app_at
+    from tests.fixtures.services import point_app_at
 
     old = backend_app.conf.broker_url, backend_app.conf.result_backend
     point_app_at(backend_app, redis_url)

@@ -1,4 +1,4 @@
-"""Faults on the rater-submission side, against the real stack (bench/rater_load.py: gunicorn under the
+"""Faults on the rater-submission side, against the real stack (tests/fixtures/stack.py: gunicorn under the
 production profile, PostgreSQL, Redis, the web-queue worker): while simulated raters work through a study,
 database connections are dropped, gunicorn workers are killed mid-request, Redis restarts. Each time every
 rater finishes with the completion page, every ranking the server acknowledged is stored, nothing is stored
@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from bench.rater_load import Stack, ledger, run_raters
+from tests.fixtures.stack import Stack, ledger, run_raters
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 RATERS, TASKS, K = 16, 3, 2

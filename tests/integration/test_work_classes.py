@@ -15,11 +15,20 @@ from django.test import Client
 from backend.generation import jobs
 from backend.studies import previews
 from backend.studies.models import MotionClip, System
-from tests import tiny_models
-from tests.demo.models import build_demo_root
-from tests.gen_services import database_url, kill_tree, start_models_worker, start_web_worker, stop
-from tests.gen_studies import motion_study, wait_job
-from tests.services import live_workers, start_redis
+from tests.fixtures import tiny_models
+from tests.fixtures.clips import clip_joints
+from tests.fixtures.services import (
+    database_url,
+    kill_tree,
+    live_workers,
+    start_models_worker,
+    start_redis,
+    start_web_worker,
+    stop,
+    wait_job,
+)
+from tests.fixtures.studies import motion_study
+from tests.fixtures.tiny_models import build_demo_root
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
 
@@ -57,7 +66,7 @@ def stack(paths, settings, transactional_db, django_user_model):
 
 def _long_clip(n_frames=400) -> MotionClip:
     t = np.linspace(0, 8 * np.pi, n_frames, dtype=np.float32)
-    joints = np.tile(tiny_models.clip_joints(0)[:1], (n_frames, 1, 1))
+    joints = np.tile(clip_joints(0)[:1], (n_frames, 1, 1))
     joints[:, :, 0] += 0.3 * np.sin(t)[:, None]
     buf = io.BytesIO()
     np.save(buf, joints.astype(np.float32), allow_pickle=False)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from tests.demo.models import build_demo_root
+from tests.fixtures.tiny_models import build_demo_root
 from worker import demo_tasks
 from worker.motion.wire import decode_joints
 

@@ -6,7 +6,8 @@ from backend.generation import jobs, storing
 from backend.generation.models import GenerationBatch
 from backend.results import exports
 from backend.studies.models import Candidate, Item, MotionClip, Study, System
-from tests import tiny_models
+from tests.fixtures import accounts
+from tests.fixtures.clips import clip_joints
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -18,7 +19,7 @@ def _media(settings, tmp_path):
 
 @pytest.fixture
 def owner(django_user_model):
-    return django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    return accounts.researcher("ada")
 
 
 def caption_study(owner, n=2, **kw):
@@ -26,7 +27,7 @@ def caption_study(owner, n=2, **kw):
                                  candidates_per_item=2, **kw)
     items = []
     for i in range(n):
-        clip = MotionClip.from_joints(tiny_models.clip_joints(i), source=f"clip {i}")
+        clip = MotionClip.from_joints(clip_joints(i), source=f"clip {i}")
         clip.save()
         items.append(Item.objects.create(study=study, external_id=f"m{i}", motion=clip))
     return study, items

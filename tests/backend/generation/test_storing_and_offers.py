@@ -5,7 +5,8 @@ import pytest
 from backend.generation import jobs, storing, systems
 from backend.generation.models import GenerationBatch, GenerationJob
 from backend.studies.models import Candidate, Item, Study, System
-from tests import tiny_models
+from tests.fixtures import accounts
+from tests.fixtures.clips import clip_joints
 from worker.motion.wire import encode_joints
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
@@ -26,7 +27,7 @@ def _media(settings, tmp_path):
 
 @pytest.fixture
 def owner(django_user_model):
-    return django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    return accounts.researcher("ada")
 
 
 def motion_study(owner, n=3):
@@ -60,8 +61,8 @@ def test_a_result_stored_twice_creates_each_candidate_once(owner):
     study, items = motion_study(owner, n=4)
     system = System.objects.create(name="gen", kind="builtin", generator="text2motion", checkpoint="demo/t2m")
     job, batch = _job_with_batch(study, system, items)
-    motion = encode_joints(tiny_models.clip_joints(0))
-    huge = encode_joints(tiny_models.clip_joints(1) * 9)
+    motion = encode_joints(clip_joints(0))
+    huge = encode_joints(clip_joints(1) * 9)
     result = {"items": [{"request_id": str(items[0].pk), "motions": [motion], "error": None},
                         {"request_id": str(items[1].pk), "motions": [motion], "error": None},
                         {"request_id": str(items[2].pk), "motions": [], "error": "is empty"},

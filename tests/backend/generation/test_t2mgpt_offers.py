@@ -4,6 +4,7 @@ import pytest
 
 from backend.generation import systems
 from backend.studies.models import Study
+from tests.fixtures import accounts
 
 pytestmark = [pytest.mark.django_db]
 
@@ -24,7 +25,7 @@ def test_t2mgpt_checkpoints_get_their_family_presets(django_user_model):
     assert offers["T2M-GPT greedy"].decoding["top_k"] == 1
     assert "T2M-GPT top-k 10 (t2mgpt/pretrained/VQTransformer_corruption05)" in offers
     assert "TM2T text2motion sample" in offers and "TM2T text2motion sample (demo/t2mgpt)" not in offers
-    owner = django_user_model.objects.create_user("ada", password="pw-researcher-1", is_staff=True)
+    owner = accounts.researcher("ada")
     study = Study.objects.create(owner=owner, slug="m", title="M", kind=Study.Kind.MOTION_RANKING,
                                  candidates_per_item=2)
     fitting = {o.name for o in systems.offers_for(study, INVENTORY)}

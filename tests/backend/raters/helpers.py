@@ -1,68 +1,8 @@
-"""Build small studies directly with the models (tiny NumPy clips in a temporary MEDIA_ROOT)."""
-import hashlib
-import io
-
-import numpy as np
-from django.core.files.base import ContentFile
-
+"""A rater's moves through the test client: join a study, follow it to the next task, rank and answer. The
+studies they act on come from tests/fixtures/studies.py."""
 from backend.raters import clock
 from backend.raters.models import Task
-from backend.studies.models import Candidate, Item, MotionClip, Study, System
-from tests.backend.factories import make_study
-from worker.render.synthetic import walking_figure
-
-# Distinctive names, so a test can prove that none of them reaches a rater's page.
-SYSTEM_NAMES = ["GT-human-Zq", "TM2T-beam4-Zq", "TM2T-topk3-Zq", "Imported-Xyz-Zq", "Baseline-Nn-Zq", "TM2T-sample-Zq",
-                "Extra-Seven-Zq", "Extra-Eight-Zq"]
-
-
-def make_clip(n_frames: int = 40, seed: int = 0) -> MotionClip:
-    """A synthetic walking figure (HumanML3D skeleton, 20 fps); the seed varies its speed and turn."""
-    joints = walking_figure("humanml3d", n_frames, speed=0.4 + 0.15 * (seed % 7), turn=0.04 * (seed % 5))
-    n_joints = joints.shape[1]
-    buf = io.BytesIO()
-    np.save(buf, joints, allow_pickle=False)
-    data = buf.getvalue()
-    return MotionClip.objects.create(joints=ContentFile(data, name=f"test-{seed}.npy"), n_frames=n_frames,
-                                     n_joints=n_joints, sha256=hashlib.sha256(data).hexdigest(), source="tests")
-
-
-def systems(n: int) -> list[System]:
-    out = [System.objects.get_or_create(name=SYSTEM_NAMES[0], defaults={"kind": System.Kind.GROUND_TRUTH})[0]]
-    out += [System.objects.get_or_create(name=name, defaults={"kind": System.Kind.BUILTIN})[0] for name in SYSTEM_NAMES[1:n]]
-    return out
-
-
-CAPTIONS = ["walks forward and waves the left hand", "jumps up twice", "sits down on a chair", "turns around and kneels",
-            "kicks with the right foot", "runs in a circle", "climbs stairs", "throws a ball overhand"]
-
-
-# Plausible but wrong captions for the other systems.
-OTHERS = ["a person walks slowly in place", "someone steps to the side and stops", "a man waves with both hands",
-          "a person stands still and looks around", "someone jogs forward a few steps", "a figure bends down and stands up",
-          "a person shuffles backwards", "someone raises both arms above the head"]
-
-
-def live_study(kind=Study.Kind.CAPTION_RANKING, n_items=4, n_candidates=6, gold=0, slug="s1", **fields) -> Study:
-    """A live study with items (plus `gold` gold items) whose candidates come from distinctive systems."""
-    fields.setdefault("status", Study.Status.LIVE)
-    fields.setdefault("candidates_per_item", n_candidates)
-    fields.setdefault("title", f"Study {slug}")
-    study = make_study(slug=slug, kind=kind, **fields)
-    syss = systems(n_candidates)
-    for i in range(n_items + gold):
-        is_gold = i >= n_items
-        caption = f"a person {CAPTIONS[i % len(CAPTIONS)]} (clip {i})"
-        if kind == Study.Kind.CAPTION_RANKING:
-            item = Item.objects.create(study=study, external_id=f"item{i}", motion=make_clip(seed=i), is_gold=is_gold)
-            for j, system in enumerate(syss):
-                text = caption if j == 0 else f"{OTHERS[(i + j) % len(OTHERS)]} ({i}.{j})"
-                Candidate.objects.create(item=item, system=system, text=text)
-        else:
-            item = Item.objects.create(study=study, external_id=f"item{i}", text=caption, is_gold=is_gold)
-            for j, system in enumerate(syss):
-                Candidate.objects.create(item=item, system=system, motion=make_clip(seed=100 * i + j))
-    return study
+from backend.studies.models import System
 
 
 def join(client, study, consent="agree", **params):

@@ -13,8 +13,7 @@ from django.db import connection
 
 from backend.raters import assignments, providers
 from backend.raters.models import Task
-
-from .helpers import live_study
+from tests.fixtures.studies import live_study
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -93,7 +92,7 @@ SQLITE_SCRIPT = textwrap.dedent("""
     from django.db import connection
     from backend.raters import assignments, providers
     from backend.raters.models import Task
-    from tests.backend.raters.helpers import live_study
+    from tests.fixtures.studies import live_study
 
     study = live_study(n_items=3, ratings_per_item=2, items_per_assignment=1)
     started = [assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)

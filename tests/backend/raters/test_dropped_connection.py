@@ -10,8 +10,9 @@ from django.test import Client
 from backend import dbretry
 from backend.raters import clock, views
 from backend.raters.models import Task
+from tests.fixtures.studies import live_study
 
-from .helpers import gt_first, join, live_study
+from .helpers import gt_first, join
 
 pytestmark = [pytest.mark.django_db]
 

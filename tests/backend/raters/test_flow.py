@@ -14,8 +14,9 @@ from backend.raters.models import Assignment, Rater, Task
 from backend.studies import playback_rules
 from backend.studies.models import Study, System
 from backend.studies.playback_rules import MAX_EVENT_LOG, MAX_EVENTS_BYTES
+from tests.fixtures.studies import SYSTEM_NAMES, live_study
 
-from .helpers import SYSTEM_NAMES, answer, gt_first, join, live_study, next_task
+from .helpers import answer, gt_first, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 

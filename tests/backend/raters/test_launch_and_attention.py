@@ -6,9 +6,10 @@ from django.test import Client
 from backend.raters import attention, launch, pool
 from backend.raters.models import Assignment, Task
 from backend.studies.models import Item, Study, System
+from tests.fixtures.studies import live_study
 from worker.motion.features import mirror_joints
 
-from .helpers import answer, gt_first, gt_last, join, live_study, next_task
+from .helpers import answer, gt_first, gt_last, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 

@@ -7,9 +7,10 @@ from backend.raters import launch
 from backend.raters.models import Task
 from backend.studies.duplicates import merge_duplicates, normalise_caption
 from backend.studies.models import Candidate, Item, Study
-from tests.backend.factories import researcher
+from tests.fixtures.accounts import researcher
+from tests.fixtures.studies import SYSTEM_NAMES, live_study
 
-from .helpers import SYSTEM_NAMES, answer, join, live_study, next_task
+from .helpers import answer, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 

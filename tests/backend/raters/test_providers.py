@@ -5,9 +5,10 @@ from django.test import Client
 from backend.raters import launch
 from backend.raters.models import Assignment, Qualification, Rater, Task
 from backend.studies.models import Study
-from tests.backend import factories
+from tests.fixtures import accounts
+from tests.fixtures.studies import SYSTEM_NAMES, live_study
 
-from .helpers import SYSTEM_NAMES, answer, gt_last, join, live_study, next_task
+from .helpers import answer, gt_last, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -142,7 +143,7 @@ def test_staff_preview_stores_nothing(client):
     study = live_study(status=Study.Status.DRAFT, requires_qualification=True, gold=1, quiz_size=1,
                        attention_check_rate=0.2)
     launch.prepare_launch(study)
-    client.force_login(factories.researcher())
+    client.force_login(accounts.researcher())
     page = client.get("/r/s1/?preview=1").content.decode()
     assert "Preview as a rater: nothing is stored" in page and "At least 20 seconds per task" in page
     assert 'href="/r/s1/preview/0/"' in page
@@ -176,10 +177,10 @@ def test_preview_is_for_researchers_who_may_view_the_study(client):
     study = live_study(status=Study.Status.DRAFT)
     for url in ("/r/s1/?preview=1", "/r/s1/preview/0/"):
         assert client.get(url)["Location"].startswith("/accounts/login/")  # anonymous: log in first
-    client.force_login(factories.researcher("someone", staff=False))
+    client.force_login(accounts.researcher("someone", staff=False))
     assert client.get("/r/s1/?preview=1").status_code == 403
     assert client.get("/r/s1/preview/0/").status_code == 403
-    other = factories.researcher("other")
+    other = accounts.researcher("other")
     client.force_login(other)
     for url in ("/r/s1/?preview=1", "/r/s1/preview/0/"):
         response = client.get(url)

@@ -4,8 +4,9 @@ from django.test import Client
 
 from backend.raters import pool, qualification
 from backend.raters.models import Assignment, Qualification, Rater, Task
+from tests.fixtures.studies import live_study
 
-from .helpers import answer, gt_first, gt_last, join, live_study, next_task
+from .helpers import answer, gt_first, gt_last, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 

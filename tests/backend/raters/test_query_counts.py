@@ -11,8 +11,9 @@ from django.test.utils import CaptureQueriesContext
 
 from backend.raters import clock, pool
 from backend.raters.models import Task
+from tests.fixtures.studies import live_study
 
-from .helpers import gt_first, join, live_study
+from .helpers import gt_first, join
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 

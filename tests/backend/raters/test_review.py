@@ -4,9 +4,10 @@ from django.test import Client
 
 from backend.raters import pool, qualification
 from backend.raters.models import Assignment, Task
-from tests.backend import factories
+from tests.fixtures import accounts
+from tests.fixtures.studies import SYSTEM_NAMES, live_study
 
-from .helpers import SYSTEM_NAMES, answer, join, live_study, next_task
+from .helpers import answer, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -29,7 +30,7 @@ def test_review_pages_are_staff_only(client, done_study):
     for url in ("/studies/s1/work/", f"/studies/s1/work/{a.pk}/"):
         response = client.get(url)
         assert response.status_code == 302 and "/accounts/login/" in response["Location"]
-    client.force_login(factories.researcher("visitor", staff=False))
+    client.force_login(accounts.researcher("visitor", staff=False))
     assert client.get("/studies/s1/work/").status_code == 403
     assert client.post(f"/studies/s1/work/{a.pk}/review/", {"action": "approve"}).status_code == 403
     assert Assignment.objects.get().review == Assignment.Review.PENDING
@@ -114,7 +115,7 @@ def test_foreign_ids_are_404(rc, done_study):
 
 
 def test_admin_pages_for_raters_and_their_work(done_study):
-    admin = factories.researcher("admin")
+    admin = accounts.researcher("admin")
     admin.is_superuser = True
     admin.save()
     c = Client()

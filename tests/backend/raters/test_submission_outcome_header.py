@@ -7,8 +7,9 @@ import pytest
 
 from backend.raters import clock
 from backend.raters.models import Task
+from tests.fixtures.studies import live_study
 
-from .helpers import gt_first, join, live_study, next_task
+from .helpers import gt_first, join, next_task
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 JSON = {"HTTP_ACCEPT": "application/json"}

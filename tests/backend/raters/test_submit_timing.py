@@ -10,8 +10,9 @@ from backend.raters import clock, submission
 from backend.raters.models import Task
 from backend.studies.forms import StudyForm
 from backend.studies.models import Study
+from tests.fixtures.studies import live_study
 
-from .helpers import answer, gt_first, join, live_study, next_task
+from .helpers import answer, gt_first, join, next_task
 
 pytestmark = pytest.mark.django_db
 WIDGET = {"HTTP_ACCEPT": "application/json", "HTTP_X_RANKING_WIDGET": "1"}

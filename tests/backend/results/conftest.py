@@ -3,8 +3,7 @@ aggregate in the web worker (PostgreSQL only: the worker process must see the te
 import pytest
 from django.db import connection
 
-from tests.gen_services import database_url
-from tests.services import point_app_at, start_redis, start_worker, stop
+from tests.fixtures.services import database_url, point_app_at, start_redis, start_worker, stop
 
 
 @pytest.fixture

@@ -13,8 +13,9 @@ from backend.raters.models import Assignment, Rater, Task
 from backend.studies import access, previews
 from backend.studies.clip_views import IMMUTABLE, PRIVATE
 from backend.studies.models import Item, Study, StudyShare
-from tests.backend import factories
-from tests.backend.raters.helpers import live_study, make_clip
+from tests.fixtures import accounts
+from tests.fixtures.clips import make_clip
+from tests.fixtures.studies import live_study
 
 pytestmark = pytest.mark.django_db
 
@@ -82,7 +83,7 @@ def test_a_private_clip_is_private_to_the_browser_and_checked_again_on_revalidat
         assert client.get(reverse(name, args=[clip.uid]))["Cache-Control"] == PRIVATE, name
     assert client.get(url, HTTP_IF_NONE_MATCH=r["ETag"]).status_code == 304
     # A share that is removed stops the clip at once: a cached copy is revalidated, and the answer is 404.
-    other = factories.researcher("vera")
+    other = accounts.researcher("vera")
     share = StudyShare.objects.create(study=study, user=other, role=StudyShare.Role.VIEWER)
     client.force_login(other)
     assert client.get(url).status_code == 200
@@ -111,7 +112,7 @@ def test_rendering_a_preview_needs_edit_rights(client, monkeypatch):
     monkeypatch.setattr(previews, "request_preview", lambda clip: type("R", (), {"id": "t-1"})())
     study = live_study(status=Study.Status.DRAFT, n_items=1)
     url = reverse("clips:preview-render", args=[study.items.get().motion.uid])
-    user = factories.researcher("eddie")
+    user = accounts.researcher("eddie")
     client.force_login(user)
     assert client.post(url).status_code == 404
     share = StudyShare.objects.create(study=study, user=user, role=StudyShare.Role.VIEWER)

@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 
 from backend.raters import clock
 from backend.raters.models import Task
-from tests.backend.raters.helpers import join, live_study, next_task
+from tests.backend.raters.helpers import join, next_task
 from tests.backend.security.test_fuzz_parsers import JSONISH, MOTION_BYTES, RANKINGISH, csv_tables, zips
 from tests.backend.studies.helpers import snapshot
+from tests.fixtures.studies import live_study
 
 pytestmark = [pytest.mark.django_db]
 # A request is heavier than a parser call: half the profile's examples (30 in CI, 1000 with the fuzz profile).

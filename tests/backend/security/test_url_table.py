@@ -38,9 +38,9 @@ from backend.raters.models import Assignment, Rater, Task
 from backend.results import service
 from backend.studies import previews
 from backend.studies.models import Study, StudyShare
-from tests.backend.raters.helpers import make_clip
 from tests.backend.security.helpers import fingerprint, make_victim, researcher_user
 from tests.backend.security.test_study_access import EXTRA, POST_DATA, all_urls
+from tests.fixtures.clips import make_clip
 
 pytestmark = [pytest.mark.django_db, pytest.mark.slow]
 

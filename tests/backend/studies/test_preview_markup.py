@@ -77,7 +77,7 @@ def test_deleted_files_are_noticed(clip):
 
 def test_queue_preview_with_no_broker_records_the_reason_and_does_not_raise(clip, settings):
     from backend.celery import app
-    from tests.services import point_app_at
+    from tests.fixtures.services import point_app_at
 
     old = app.conf.broker_url, app.conf.result_backend
     point_app_at(app, "redis://127.0.0.1:1/0")

@@ -2,7 +2,7 @@
 import pytest
 from django.urls import reverse
 
-from tests.backend import factories
+from tests.fixtures import accounts
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -24,7 +24,7 @@ def test_anonymous_is_sent_to_login(client, study):
 def test_login_page_renders_and_logs_a_researcher_in(client, researcher):
     r = client.get("/accounts/login/?next=/studies/")
     assert r.status_code == 200 and b"Researcher log-in" in r.content
-    r = client.post("/accounts/login/", {"username": factories.RESEARCHER, "password": factories.RESEARCHER_PASSWORD,
+    r = client.post("/accounts/login/", {"username": accounts.RESEARCHER, "password": accounts.RESEARCHER_PASSWORD,
                                          "next": "/studies/"})
     assert r.status_code == 302 and r["Location"] == "/studies/"
     assert client.get("/studies/").status_code == 200

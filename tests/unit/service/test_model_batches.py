@@ -3,7 +3,8 @@ errors, request errors, progress."""
 import pytest
 import torch
 
-from tests import tiny_models
+from tests.fixtures import tiny_models
+from tests.fixtures.clips import clip_joints
 from worker import model_batches
 from worker.motion.wire import decode_joints, encode_joints
 from worker.tm2t.checkpoints import CheckpointError
@@ -42,8 +43,8 @@ def test_generate_returns_compact_motions_and_per_item_errors():
 
 
 def test_describe_takes_inline_clips_and_refuses_short_ones_per_item():
-    clips = [{"request_id": "a", "joints": encode_joints(tiny_models.clip_joints(1))},
-             {"request_id": "b", "joints": encode_joints(tiny_models.clip_joints(2, frames=3))},
+    clips = [{"request_id": "a", "joints": encode_joints(clip_joints(1))},
+             {"request_id": "b", "joints": encode_joints(clip_joints(2, frames=3))},
              {"request_id": "c", "joints": {"shape": [1], "dtype": "int16", "unit": "mm", "b64": "AAAA"}}]
     out = model_batches.describe(checkpoint=tiny_models.M2T, clips=clips)
     a, b, c = out["items"]
@@ -70,7 +71,7 @@ def test_inventory_lists_usable_checkpoints_and_what_is_loaded():
 
 
 def test_describe_samples_several_captions_per_clip_when_asked():
-    clips = [{"request_id": "a", "joints": encode_joints(tiny_models.clip_joints(1))}]
+    clips = [{"request_id": "a", "joints": encode_joints(clip_joints(1))}]
     seen = []
     out = model_batches.describe(checkpoint=tiny_models.M2T, clips=clips, method="sample", n_samples=3, seed=1,
                                  progress=lambda d, t: seen.append((d, t)))
