@@ -3,10 +3,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.fixtures.clips import random_clip
 from worker.motion.bvh import BVHError, bvh_to_joints, joints_to_bvh, parse_bvh
 from worker.motion.features import features_to_joints, joints_to_features
 from worker.motion.skeleton import HUMANML3D, KIT
-from worker.motion.synthetic import random_clip
 
 
 @settings(max_examples=15, deadline=None)

@@ -3,6 +3,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.fixtures.clips import random_clip
 from worker.motion.features import (
     canonicalise,
     feature_slices,
@@ -16,7 +17,6 @@ from worker.motion.features import (
 )
 from worker.motion.quaternion import forward_kinematics, qrot
 from worker.motion.skeleton import HUMANML3D, KIT
-from worker.motion.synthetic import random_clip
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import torch
 
+from tests.fixtures.clips import random_clip
 from worker.motion.features import joints_to_features
 from worker.motion.io import MotionFormatError
 from worker.motion.skeleton import KIT
-from worker.motion.synthetic import random_clip
 from worker.tm2t import api, decoding
 from worker.tm2t.api import GenerationError, InputError, describe, generate
 from worker.tm2t.checkpoints import CheckpointError
