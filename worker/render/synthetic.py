@@ -1,4 +1,6 @@
-"""A walking stick figure for both skeletons, for tests, benchmarks and the pictures in docs/.
+"""A walking stick figure for both skeletons. It ships with the workers because their warm-up renders and
+describes it (worker/tasks.py: the first real task pays no first-use cost); tests, benchmarks and the pictures
+in docs/ use it too.
 
 Built from the skeleton's target offsets (metres, y up, facing +z) by swinging the limbs about their
 hips and shoulders; the root walks forward along +z and bobs.
