@@ -341,3 +341,134 @@ def candidates_csv(study) -> str:
 
 def snapshot_json(study, params=None) -> str:
     return json.dumps(snapshot(study, params), indent=1, ensure_ascii=False)
+
+
+# ------------------------------------------------------------------ each protocol's answers, and preference pairs
+ANSWER_FIELDS = ["task_id", "rater", "item", "protocol", "criterion", "shown_candidates", "shown_systems", "verdict",
+                 "pick", "picked_systems", "ranking_display_indices", "ranked_systems", "status", "in_results"]
+
+
+def _in_results(t) -> bool:
+    return t.status == Task.Status.ACCEPTED and t.purpose == Task.Purpose.RATING and not t.item.check_kind
+
+
+def _system_names(cand, merged, c) -> str | None:
+    """A shown candidate's system, or all of them joined by "=" when it stands for several (merged)."""
+    if c in merged:
+        return "=".join(merged[c])
+    return cand[c].system.name if c in cand else None
+
+
+def answer_records(study) -> list[dict]:
+    """One row per task and criterion, for every protocol: what was shown and what was answered."""
+    from backend.raters import answers
+
+    cand = {c.id: c for c in Candidate.objects.filter(item__study=study).select_related("system")}
+    merged = merged_systems(cand)
+    keys = [c.key for c in answers.criteria(study)]
+    tasks = (Task.objects.filter(assignment__study=study, purpose=Task.Purpose.RATING)
+             .select_related("assignment__rater", "item").order_by("assignment_id", "position", "id"))
+    out = []
+    for t in tasks:
+        shown = list(t.shown_order or [])
+        for key in keys:
+            a = answers.answer_for(t, key)
+            rec = {"task_id": t.id, "rater": f"{t.assignment.rater.provider}:{t.assignment.rater.external_id}",
+                   "item": t.item.external_id, "protocol": study.protocol, "criterion": key,
+                   "shown_candidates": shown, "shown_systems": [_system_names(cand, merged, c) for c in shown],
+                   "verdict": None, "pick": None, "picked_systems": None, "ranking_display_indices": None,
+                   "ranked_systems": None, "status": t.status, "in_results": _in_results(t)}
+            if isinstance(a, list):
+                rec["ranking_display_indices"] = a
+                rec["ranked_systems"] = [_system_names(cand, merged, shown[k]) for k in a if 0 <= k < len(shown)]
+            elif isinstance(a, dict):
+                rec["verdict"], rec["pick"] = a.get("verdict"), a.get("pick")
+                if isinstance(rec["pick"], int) and 0 <= rec["pick"] < len(shown):
+                    rec["picked_systems"] = _system_names(cand, merged, shown[rec["pick"]])
+            out.append(rec)
+    return out
+
+
+def answers_csv(study) -> str:
+    def cell(v):
+        if isinstance(v, list):
+            return "|".join("" if x is None else str(x) for x in v)
+        if isinstance(v, bool):
+            return "1" if v else "0"
+        return v
+
+    return _csv(ANSWER_FIELDS, ([cell(r[f]) for f in ANSWER_FIELDS] for r in answer_records(study)))
+
+
+def answers_json(study) -> str:
+    return json.dumps({"study": study.slug, "protocol": study.protocol, "fields": ANSWER_FIELDS,
+                       "notes": "one row per task and criterion; a ranking lists display indices (0-based positions in "
+                                "shown_candidates) best first; a choice answer is a verdict (pick, same = about the "
+                                "same, all_good, all_bad = all bad / both bad) with the picked display index",
+                       "answers": answer_records(study)}, indent=1)
+
+
+def rater_pseudonym(study, rater_id) -> str:
+    """A rater's id in the preference export: SHA-256 of the study's secret and the rater id, 16 hex digits.
+    The secret is derived from the server's SECRET_KEY and the study, so one rater reads the same within a
+    study and differently across studies, and nobody without the key can link the two."""
+    from django.conf import settings
+
+    secret = hashlib.sha256(f"motioneval-preferences:{settings.SECRET_KEY}:{study.pk}:{study.slug}".encode()).hexdigest()
+    return hashlib.sha256(f"{secret}:{rater_id}".encode()).hexdigest()[:16]
+
+
+def _clip_ref(clip) -> str | None:
+    from django.urls import reverse
+
+    return None if clip is None else reverse("clips:clip", kwargs={"uid": clip.uid})
+
+
+def preference_records(study) -> list[dict]:
+    """The (prompt or motion, chosen, rejected) pairs of every answer in the results (aggregation/preferences.py
+    says which pairs each protocol implies). A caption study gives the motion (its clip URL) and caption texts;
+    a motion study gives the description as the prompt and the motions' clip URLs."""
+    from backend.raters import answers
+
+    from .aggregation.preferences import distinct_outputs, implied_pairs
+
+    cand = {c.id: c for c in Candidate.objects.filter(item__study=study).select_related("system", "motion")}
+    merged = merged_systems(cand)
+    root = {cid: (c.merged_into_id if c.merged_into_id in cand else cid) for cid, c in cand.items()}
+    captions = study.kind == study.Kind.CAPTION_RANKING
+    keys = [c.key for c in answers.criteria(study)]
+    tasks = (Task.objects.filter(assignment__study=study, purpose=Task.Purpose.RATING, status=Task.Status.ACCEPTED,
+                                 item__check_kind="").select_related("item__motion")
+             .order_by("assignment_id", "position", "id"))
+
+    def content(c):
+        return cand[c].text if captions else _clip_ref(cand[c].motion)
+
+    out = []
+    for t in tasks:
+        shown = [c for c in (t.shown_order or []) if c in cand]
+        if len(shown) != len(t.shown_order or []):
+            continue
+        context = {"motion": _clip_ref(t.item.motion)} if captions else {"prompt": t.item.text}
+        rater = rater_pseudonym(study, t.assignment.rater_id)
+        for key in keys:
+            a = answers.answer_for(t, key)
+            if a is None:
+                continue
+            for chosen, rejected, label in distinct_outputs(implied_pairs(study.protocol, shown, a), root):
+                out.append({"study": study.slug, "item": t.item.external_id, **context,
+                            "chosen": content(chosen), "rejected": content(rejected),
+                            "chosen_system": _system_names(cand, merged, chosen),
+                            "rejected_system": _system_names(cand, merged, rejected),
+                            "label": label, "derivation": study.protocol, "criterion": key, "rater": rater,
+                            "task": t.id})
+    return out
+
+
+def preferences_jsonl(study) -> str:
+    return "".join(json.dumps(r, ensure_ascii=False) + "\n" for r in preference_records(study))
+
+
+def protocol_summary_json(payload) -> str:
+    """Each protocol's statistics (worths with intervals, shares, criteria and mixed-design agreement)."""
+    return json.dumps(payload.get("protocol_results") or {}, indent=1, ensure_ascii=False)

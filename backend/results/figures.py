@@ -393,6 +393,71 @@ def rater_aware(payload):
 
 
 # ---------------------------------------------------------------- registry
+def _protocol_first(payload):
+    """The first criterion's summary of a choice protocol (pairwise, best of N), or None."""
+    pr = payload.get("protocol_results") or {}
+    if not pr.get("choice") or not pr.get("criteria"):
+        return None
+    s = (pr.get("by_criterion") or {}).get(pr["criteria"][0]["key"])
+    return s if s and s.get("fitted") else None
+
+
+def _protocol_view(payload, s):
+    """The summary in the shape _ci_plot reads: fitted systems ordered by worth, best first."""
+    rows = [{**r, "mean_rank": -(r["share"] or 0.0)} for r in s["systems"]]
+    return {"labels": payload["labels"], "ranked_systems": s["fitted_systems"], "summary": rows}
+
+
+def _protocol_n(s):
+    what = "comparisons" if s["protocol"] == "pairwise" else "answers"
+    b = s.get("bootstrap") or {}
+    n = s.get("n_comparisons", s.get("n_tasks"))
+    return f"{_n_text(n, 'accepted ' + what)} · bootstrap over raters × items, {b.get('n_boot', 0)} resamples"
+
+
+def protocol_worth(payload):
+    s = _protocol_first(payload)
+    model = "Bradley–Terry with ties (Davidson)" if s["protocol"] == "pairwise" else "Plackett–Luce top-1 (best of N)"
+    k = len(s["fitted_systems"])
+    return _ci_plot(_protocol_view(payload, s), "share", f"{model} worth share with {_level(payload)}\n{_protocol_n(s)}",
+                    "worth share: softmax of the log-worths (%)", scale=100.0, xlim=(0, None), ref=100.0 / k,
+                    ref_label="equal worth", fmt="{:.1f}")
+
+
+def protocol_shares(payload):
+    """Per system, how its comparisons or showings were answered, as stacked shares."""
+    s = _protocol_first(payload)
+    view = _protocol_view(payload, s)
+    order = _ranked_order(view)
+    rows = {r["system"]: r for r in s["systems"]}
+    if s["protocol"] == "pairwise":
+        parts = [("preferred", lambda r: r["wins"], ACCENT), ("about the same", lambda r: r["ties"], "#9aa4ae"),
+                 ("both bad", lambda r: r["both_bad"], "#c0504d"), ("the other preferred", lambda r: r["losses"], "#dfe5ec")]
+        total = lambda r: r["n_comparisons"]
+    else:
+        parts = [("picked", lambda r: r["n_picked"], ACCENT),
+                 ("all good", lambda r: (r["all_good_share"] or 0) * r["n_shown"], "#6aa84f"),
+                 ("all bad", lambda r: (r["all_bad_share"] or 0) * r["n_shown"], "#c0504d"),
+                 ("another picked", lambda r: r["n_shown"] * (1 - (r["pick_share"] or 0) - (r["all_good_share"] or 0)
+                                                              - (r["all_bad_share"] or 0)), "#dfe5ec")]
+        total = lambda r: r["n_shown"]
+    fig = _fig(8.0, 0.5 * len(order) + 1.9)
+    ax = fig.add_subplot()
+    ys = list(range(len(order)))[::-1]
+    lefts = [0.0] * len(order)
+    for label, get, color in parts:
+        widths = [100 * get(rows[j]) / (total(rows[j]) or 1) for j in order]
+        ax.barh(ys, widths, left=lefts, color=color, label=label, height=0.6)
+        lefts = [a + b for a, b in zip(lefts, widths)]
+    ax.set_yticks(ys, [_label(payload, j) for j in order])
+    ax.set_xlim(0, 100)
+    ax.set_xlabel("share of the system's " + ("comparisons" if s["protocol"] == "pairwise" else "showings") + " (%)")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.25 if len(order) > 2 else -0.4), ncol=4, frameon=False, fontsize=8.5)
+    _title(fig, "How each system's " + ("comparisons" if s["protocol"] == "pairwise" else "showings") +
+           f" were answered\n{_protocol_n(s)}")
+    return fig
+
+
 def _have_comparison(p):
     return len(p.get("ranked_systems") or []) >= 2 and p.get("summary") and p.get("win")
 
@@ -407,6 +472,8 @@ FIGURES = {
     "position_bias": ("Position bias", position_bias, lambda p: bool(p.get("position_bias"))),
     "metric_agreement": ("Human vs metric", metric_agreement, lambda p: bool(p.get("metrics"))),
     "rater_aware": ("Rater-aware fit", rater_aware, lambda p: _have_comparison(p) and bool(p.get("rater_aware"))),
+    "protocol_worth": ("Worth share with CI", protocol_worth, lambda p: _protocol_first(p) is not None),
+    "protocol_shares": ("Answers per system", protocol_shares, lambda p: _protocol_first(p) is not None),
 }
 
 

@@ -12,7 +12,7 @@ from django.views.decorators.http import require_POST
 
 from backend.studies.access import EDIT, VIEW, study_view
 
-from . import computing, exports, figures, service
+from . import computing, exports, figures, protocols, service
 from .loading import EXCLUDED_STATUSES
 from .metric_upload import parse_and_store
 from .models import AggregateResult, MetricScore
@@ -42,6 +42,13 @@ FIGURE_TEXT = {
                     ("Left: P(ranked first) under the plain fit (grey) and under the rater-aware fit (blue), in which "
                      "each rater's ranking is informative with probability η and random otherwise (uniform, or "
                      "following the display order), with 95% cluster-bootstrap intervals. Right: each rater's η.")),
+    "protocol_worth": ("Worth with confidence intervals", "worth share",
+                       ("Each system's worth under the protocol's model — Bradley–Terry with ties (Davidson) for "
+                        "pairwise answers, Plackett–Luce top-1 for best of N — as its share of the total worth, with "
+                        "95% cluster-bootstrap intervals (raters and items resampled); the log-worths are in the table.")),
+    "protocol_shares": ("Answers per system", "share of answers",
+                        ("How the comparisons (pairwise) or showings (best of N) of each system were answered: "
+                         "preferred or picked, about the same, all good, both or all bad, or the other way.")),
     "metric_agreement": ("Human vs automatic metrics", "Kendall τ, human vs metric",
                          ("Kendall τ between the human ordering (mean rank) and each metric's ordering: averaged over "
                          "items, and over the systems' overall scores.")),
@@ -57,6 +64,10 @@ EXPORTS = {
     "paper_pairwise.csv": ("text/csv", "Paper table, pairwise-preference style (CSV)"),
     "paper_pairwise.tex": ("text/plain", "Paper table, pairwise-preference style (LaTeX)"),
     "snapshot.json": ("application/json", "Frozen study snapshot with content hash (JSON)"),
+    "answers.csv": ("text/csv", "Raw answers of every protocol, one row per task and question (CSV)"),
+    "answers.json": ("application/json", "Raw answers of every protocol (JSON)"),
+    "preferences.jsonl": ("application/jsonl", "Preference pairs for DPO / reward-model training (JSON lines)"),
+    "protocol_summary.json": ("application/json", "This protocol's statistics: worths, shares, criteria, mixed design (JSON)"),
 }
 log = logging.getLogger(__name__)
 PAYLOAD_EXPORTS = {"summary.csv", "summary.json", "paper_histogram.csv", "paper_histogram.tex",
@@ -95,6 +106,8 @@ def _rater_rows(payload):
 
 
 def _figure_n(payload, name):
+    if name.startswith("protocol_"):
+        return figures._protocol_n(figures._protocol_first(payload)).split(" · ")[0].removeprefix("N = ")
     if name == "cd_diagram":
         return f"{payload['friedman']['n_items']} items ({payload['n_complete']} complete rankings)"
     if name in ("agreement", "position_bias"):
@@ -108,7 +121,7 @@ def build_context(study, result: AggregateResult, sd) -> dict:
            "status_counts": sd.status_counts, "n_pending": sd.status_counts.get("pending", 0),
            "study_url": reverse("studies:detail", kwargs={"slug": study.slug}),
            "review_index_url": reverse("review:list", kwargs={"slug": study.slug}),
-           "inline_limit": service.inline_limit()}
+           "inline_limit": service.inline_limit(), "choice_protocol": protocols.is_choice(study)}
     excluded = [{"label": label, "count": sd.status_counts.get(s, 0)} for s, label in EXCLUDED_STATUSES]
     ctx["excluded"] = excluded
     ctx["excluded_shown"] = [e for e in excluded if e["count"]]
@@ -145,8 +158,10 @@ def build_context(study, result: AggregateResult, sd) -> dict:
     ctx["metric_rows"] = p.get("metrics") or []
     ctx["metric_names"] = sorted(set(MetricScore.objects.filter(study=study).values_list("metric", flat=True)))
     ctx["raters"] = [{**r, "review_url": review_url(study, r["assignment_id"])} for r in page["raters"]]
+    ctx["protocol"] = page.get("protocol")
     ctx["exports"] = [{"name": n, "label": label, "url": reverse("results:export", kwargs={"slug": study.slug, "name": n}),
-                       "available": n not in PAYLOAD_EXPORTS or ctx["has_comparison"]}
+                       "available": (n not in PAYLOAD_EXPORTS or ctx["has_comparison"])
+                       and (n != "protocol_summary.json" or bool(ctx["protocol"]))}
                       for n, (_, label) in EXPORTS.items()]
     ctx["bootstrap"] = p.get("bootstrap")
     ctx["pl"] = p.get("pl")
@@ -176,7 +191,49 @@ def page_data(p: dict, candidate_words: list | None = None) -> dict:
         "raters": _rater_rows(p),
         "rater_aware": _rater_aware_context(p, meta),
         "candidate_words": list(candidate_words or []),
+        "protocol": protocol_page(p),
     }
+
+
+def protocol_page(p: dict) -> dict | None:
+    """The protocol section's rows (templates/results/_protocol.html), or None for a plain ranking study."""
+    pr = p.get("protocol_results")
+    if not pr:
+        return None
+    meta = p.get("systems_meta") or []
+    names = [m["name"] for m in meta] or p.get("labels") or []
+    questions = {c["key"]: c["question"] for c in pr["criteria"]}
+    sections = []
+    for key, s in (pr.get("by_criterion") or {}).items():
+        fitted = set(s.get("fitted_systems") or [])
+        rows = sorted((r for r in s["systems"] if r["system"] in fitted or r.get("n_comparisons") or r.get("n_shown")),
+                      key=lambda r: (r["theta"] is None, -(r["theta"] or 0)))
+        order = [r["system"] for r in rows]
+        matrix = None
+        if s["protocol"] == "pairwise":
+            m = s["matrix"]
+            matrix = [{"name": names[a], "cells": [None if a == b else
+                                                   {"n": m["n"][a][b], "win": m["win_share"][a][b],
+                                                    "tie": m["tie_share"][a][b], "both_bad": m["both_bad_share"][a][b]}
+                                                   for b in order]} for a in order]
+        sections.append({"key": key, "question": questions.get(key, ""), "summary": s, "rows": rows,
+                         "matrix": matrix, "column_names": [names[j] for j in order]})
+    comparison = pr.get("comparison")
+    mixed = pr.get("mixed") or []
+    return {"protocol": pr["protocol"], "label": pr["protocol_label"], "choice": pr["choice"], "sections": sections,
+            "criteria": pr["criteria"], "comparison": _comparison_rows(comparison, questions) if comparison else None,
+            "mixed": [_comparison_rows(m, {}) | {k: m[k] for k in ("study", "title", "protocol_label", "n_shared_items")}
+                      for m in mixed]}
+
+
+def _comparison_rows(c: dict, questions: dict) -> dict:
+    keys = c["keys"]
+    rows = [{"label": r["label"], "cells": [r[k] for k in keys]} for r in c["systems"]
+            if any(r[k]["theta"] is not None for k in keys)]
+    heads = [questions.get(k) or k for k in keys]
+    return {"heads": heads, "rows": rows, "bootstrap": c["bootstrap"],
+            "pairs": [{**pr, "a_label": questions.get(pr["a"]) or pr["a"], "b_label": questions.get(pr["b"]) or pr["b"]}
+                      for pr in c["pairs"]]}
 
 
 def _rater_aware_context(p, meta):
@@ -274,6 +331,17 @@ def export(request, study, name):
         body = exports.candidates_csv(study)
     elif name == "snapshot.json":
         body = exports.snapshot_json(study, computing.analysis_params(study))
+    elif name in ("answers.csv", "answers.json"):
+        body = exports.answers_csv(study) if name == "answers.csv" else exports.answers_json(study)
+    elif name == "preferences.jsonl":
+        body = exports.preferences_jsonl(study)
+    elif name == "protocol_summary.json":
+        result, _ = _done_payload(study)
+        if not result.payload.get("protocol_results"):
+            return HttpResponse("Not available: this study is a ranking of one question without a protocol twin; "
+                                "its statistics are in summary.json.\n", status=409,
+                                content_type="text/plain; charset=utf-8")
+        body = exports.protocol_summary_json(result.payload)
     else:
         result, _ = _done_payload(study)
         p = result.payload
