@@ -181,6 +181,13 @@ def picked(answer) -> int | None:
     return None
 
 
+def first_choice(study: Study, task) -> int | None:
+    """The candidate id a task put first on the study's first criterion (a ranking's first, a choice's pick;
+    None for a verdict or no answer): what the quiz compares with the ground truth."""
+    k = picked(answer_for(task, first_key(study)))
+    return task.shown_order[k] if k is not None else None
+
+
 def describe(answer) -> str:
     """An answer in words, for review and progress pages: "picked B", "about the same", "ranked 2,0,1"."""
     if answer is None:

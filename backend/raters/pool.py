@@ -6,7 +6,13 @@ expired). Everything else (too fast, failed checks, rejected or returned by the 
 the slot automatically. Each item gets ratings_per_item distinct raters; nobody sees an item (or its
 attention check) twice; pending tasks past expires_at are abandoned and their item goes back to the pool.
 
-Counterbalancing: a seeded base order per item; rater slot k sees cyclic shift k.
+Counterbalancing: a seeded base order per item; rater slot k sees cyclic shift k (ranking). The choice
+protocols (pairwise, best of N: backend/raters/answers.py) show m of an item's C candidates: slot k sees the
+k-th window of m along the base order, wrapping, so every candidate is shown equally often; each lap over the
+order is shown rotated by one more place, so over m laps every candidate sits in every screen position
+equally often (a pair: A and B swapped); after m laps a fresh seeded order pairs candidates anew
+(`choice_window`). Attention checks and quiz questions always show the ground truth (and a check its
+distractor) beside the others.
 
 Concurrency: a rater's request locks only that rater's assignment row and the one item row it is about to
 take a slot of (claimed with SKIP LOCKED, so raters of one study pass each other instead of queueing); the
@@ -14,6 +20,7 @@ item's slots are recounted under its lock, which keeps exactly ratings_per_item 
 shifts. (SQLite has no row locks; there every writing transaction takes the database's write lock at BEGIN.)
 """
 import hashlib
+import math
 import random
 import threading
 from collections import Counter
@@ -23,9 +30,9 @@ from django.conf import settings
 from django.db import transaction
 from django.db.models import Count, Q
 
-from backend.raters import clock
+from backend.raters import adaptive, answers, clock
 from backend.raters.models import Assignment, Task
-from backend.studies.models import Item, Study
+from backend.studies.models import Item, Study, System
 
 MAX_CHECK_RATE = 0.5
 
@@ -80,11 +87,56 @@ def shifted(order: list[int], shift: int) -> list[int]:
     return order[s:] + order[:s]
 
 
-def _next_shift(item: Item, n: int, now) -> int:
+def choice_window(base: list[int], m: int, slot: int, seed_parts: tuple) -> list[int]:
+    """The m candidate ids rater slot `slot` of an item is shown (display order), from the item's base order.
+
+    Slots walk along the order in windows of m (wrapping), lcm(C, m)/m windows a lap, so in each lap every
+    candidate is shown lcm(C, m)/C times. Lap q shows its windows rotated by q mod m, so over m laps every
+    candidate is in each position equally often. Laps m·b … m·b+m−1 use order b: the base order for b = 0,
+    else a fresh seeded shuffle of it (seed_parts + (b,)), so later raters see other pairings."""
+    c = len(base)
+    m = min(m, c)
+    if m == 0:
+        return []
+    per_lap = math.lcm(c, m) // m
+    lap, window = divmod(slot, per_lap)
+    block, rotation = divmod(lap, m)
+    order = base if block == 0 else seeded_rng(*seed_parts, block).sample(base, c)
+    shown = [order[(window * m + j) % c] for j in range(m)]
+    return shifted(shown, rotation)
+
+
+def choice_slots(c: int, m: int, k: int) -> int:
+    """How many distinct slots _next_shift chooses among: one block of m laps, or k when k is larger."""
+    m = min(m, c)
+    return max(m * (math.lcm(c, m) // m) if m else 1, k)
+
+
+def anchored_window(anchors: list[int], others: list[int], m: int, slot: int, seed_parts: tuple) -> list[int]:
+    """A check or quiz task's m shown ids: the `anchors` (ground truth, and a check's distractor) always, the
+    rest from `others` in windows along their order by slot; positions seeded, then rotated by slot so the
+    anchors move across positions from rater to rater."""
+    m = max(min(m, len(anchors) + len(others)), len(anchors))
+    rest = m - len(anchors)
+    fill = [others[(slot * rest + j) % len(others)] for j in range(rest)] if rest and others else []
+    shown = anchors + fill
+    seeded_rng(*seed_parts).shuffle(shown)
+    return shifted(shown, slot)
+
+
+def _anchors(item: Item) -> tuple[list[int], list[int]]:
+    """(ground truth and distractor ids, the other shown ids) of an item, both in the item's base order."""
+    kinds = dict(item.candidates.filter(merged_into__isnull=True).values_list("id", "system__kind"))
+    special = [pk for pk in sorted(kinds) if kinds[pk] in (System.Kind.GROUND_TRUTH, System.Kind.ATTENTION)]
+    return special, [pk for pk in sorted(kinds) if pk not in special]
+
+
+def _next_shift(item: Item, n: int, now, prefer=None) -> int:
     """Rater slot k of an item gets cyclic shift k: the least-used shift among the item's live tasks,
-    so a slot freed by a too-fast or rejected rating is refilled with the same shift."""
+    so a slot freed by a too-fast or rejected rating is refilled with the same shift. `prefer(slot)` (an
+    adaptive study's choice tasks) orders the least-used slots, highest first."""
     used = Counter(Task.objects.filter(in_flight(now), item=item).values_list("shift", flat=True))
-    return min(range(n), key=lambda s: (used[s], s))
+    return min(range(n), key=lambda s: (used[s], -prefer(s) if prefer else 0.0, s))
 
 
 # ---------------------------------------------------------------- the next task
@@ -138,13 +190,22 @@ def create_next(assignment: Assignment, study: Study, now) -> Task | None:
         if checks:
             pk = min(checks, key=lambda c: (c[1], seeded_hash(study.seed, assignment.pk, c[0])))[0]
             return make_task(assignment, Item.objects.get(pk=pk), Task.Purpose.ATTENTION, now, position)
+    item = claim_slot(item_order(assignment, study, blocked, now), study.ratings_per_item, now)
+    return make_task(assignment, item, Task.Purpose.RATING, now, position) if item is not None else None
+
+
+def item_order(assignment: Assignment, study: Study, blocked, now) -> list[int]:
+    """The one choice of which item a rater gets next: the open items this rater may see (ids), best first."""
     open_items = (regular_items(study).exclude(id__in=blocked)
                   .annotate(live=Count("tasks", filter=in_flight(now, "tasks__")))
                   .filter(live__lt=study.ratings_per_item).values_list("id", "live"))
-    # Fewest accepted + in-flight ratings first; ties broken by a seeded per-rater hash, not by id.
-    ranked = [pk for pk, _ in sorted(open_items, key=lambda c: (c[1], seeded_hash(study.seed, assignment.pk, c[0])))]
-    item = claim_slot(ranked, study.ratings_per_item, now)
-    return make_task(assignment, item, Task.Purpose.RATING, now, position) if item is not None else None
+    # Fewest accepted + in-flight ratings first; ties broken by a seeded per-rater hash, not by id. An adaptive
+    # study with scores from a refit puts the items whose systems' intervals overlap most first
+    # (backend/raters/adaptive.py); before its first refit the priorities are all 0.
+    open_items = list(open_items)
+    priority = adaptive.item_priorities(study, [pk for pk, _ in open_items])
+    return [pk for pk, _ in sorted(open_items, key=lambda c: (-priority[c[0]], c[1],
+                                                              seeded_hash(study.seed, assignment.pk, c[0])))]
 
 
 def claim_slot(ranked: list[int], k: int, now) -> Item | None:
@@ -177,6 +238,8 @@ def make_task(assignment: Assignment, item: Item, purpose: str, now, position: i
     """`position`: the assignment's number of tasks so far, when the caller has counted them."""
     study = assignment.study
     order = base_order(item, study.seed)
+    if answers.is_choice(study):
+        return _make_choice_task(assignment, item, purpose, now, order, position)
     if purpose == Task.Purpose.QUIZ:
         shift = 0
         seeded_rng(study.seed, "quiz", assignment.pk, item.pk).shuffle(order)
@@ -188,6 +251,45 @@ def make_task(assignment: Assignment, item: Item, purpose: str, now, position: i
     position = assignment.tasks.count() if position is None else position
     return Task.objects.create(assignment=assignment, item=item, purpose=purpose, position=position,
                                shown_order=order, shift=shift, expires_at=expires)
+
+
+def preview_order(study: Study, item: Item, purpose: str) -> list[int]:
+    """The candidate ids the researchers' preview shows for an item: the first rater slot's."""
+    order = base_order(item, study.seed)
+    if not answers.is_choice(study):
+        return order
+    m = answers.shown_per_task(study, len(order))
+    if purpose == Task.Purpose.RATING:
+        return choice_window(order, m, 0, (study.seed, "order", item.pk))
+    anchors, others = _anchors(item)
+    return anchored_window(anchors, [pk for pk in order if pk in others], m, 0, (study.seed, "check", item.pk))
+
+
+def _make_choice_task(assignment: Assignment, item: Item, purpose: str, now, order: list[int],
+                      position: int | None) -> Task:
+    """make_task for the pairwise and best-of-N protocols: which m candidates the task shows, and where."""
+    study = assignment.study
+    m = answers.shown_per_task(study, len(order))
+    expires = now + timedelta(minutes=study.assignment_timeout_minutes)
+    if purpose == Task.Purpose.RATING:
+        parts = (study.seed, "order", item.pk)
+        scores = adaptive.candidate_scores(study, order)  # empty unless adaptive and refitted
+        prefer = (lambda slot: sum(scores[c] for c in choice_window(order, m, slot, parts))) if scores else None
+        shift = _next_shift(item, choice_slots(len(order), m, study.ratings_per_item), now, prefer)
+        shown = choice_window(order, m, shift, parts)
+    else:  # a check shows its distractor and the ground truth; a quiz question its ground truth
+        anchors, others = _anchors(item)
+        others = [pk for pk in order if pk in others]
+        if purpose == Task.Purpose.QUIZ:
+            shift, expires = 0, None  # the quiz holds no pool slot
+            seeded_rng(study.seed, "quiz", assignment.pk, item.pk).shuffle(others)
+            shown = anchored_window(anchors, others, m, 0, (study.seed, "quiz", assignment.pk, item.pk))
+        else:
+            shift = _next_shift(item, max(m, study.ratings_per_item), now)
+            shown = anchored_window(anchors, others, m, shift, (study.seed, "check", item.pk))
+    position = assignment.tasks.count() if position is None else position
+    return Task.objects.create(assignment=assignment, item=item, purpose=purpose, position=position,
+                               shown_order=shown, shift=shift, expires_at=expires)
 
 
 _expiry_lock = threading.Lock()

@@ -3,7 +3,7 @@ or by passing its quiz of gold items (the ground truth ranked first)."""
 import math
 from dataclasses import dataclass
 
-from backend.raters import attention
+from backend.raters import answers, attention
 from backend.raters.models import Assignment, Qualification, Rater, Task
 from backend.raters.pool import ACCEPTED, gold_items, make_task, seeded_rng
 from backend.studies.models import Item, Study
@@ -44,7 +44,8 @@ def _gt_id(item: Item) -> int | None:
 def quiz_score(assignment: Assignment) -> tuple[int, int]:
     """(correct, questions) for the answered quiz."""
     quiz = list(assignment.tasks.filter(purpose=Task.Purpose.QUIZ).select_related("item"))
-    correct = sum(1 for t in quiz if t.ranked_candidates and t.ranked_candidates[0] == _gt_id(t.item))
+    chosen = [(answers.first_choice(assignment.study, t), _gt_id(t.item)) for t in quiz]
+    correct = sum(1 for c, gt in chosen if c is not None and c == gt)
     return correct, len(quiz)
 
 

@@ -20,9 +20,9 @@ from django.urls import reverse
 from django.views.decorators.http import require_POST
 
 from backend.dbretry import idempotent
-from backend.raters import assignments, pool, providers, qualification, submission
+from backend.raters import answers, assignments, pool, providers, qualification, submission
 from backend.raters.models import Assignment, Task
-from backend.raters.ranking import RankingError, example, parse_ranking
+from backend.raters.ranking import example
 from backend.studies import access
 from backend.studies.access import study_view
 from backend.studies.models import Candidate, Item, Study
@@ -83,11 +83,13 @@ def rules(study: Study) -> list[tuple[str, str]]:
     # An item whose identical candidates were merged shows fewer than n (backend/studies/duplicates.py).
     merged = Candidate.objects.filter(item__study=study, merged_into__isnull=False).exists()
     count = f"up to {n} {things}, numbered from 0" if merged else f"{n} {things}, numbered 0–{n - 1}"
+    how = (f"For each {shown} you see {count} in a random order. Rank them from the most to the "
+           f"least preferred by typing the numbers separated by commas, e.g. {example(n)}. Every number must appear exactly "
+           "once; anything else is refused with a message and you can correct it.")
+    if answers.is_choice(study):
+        how = choice_rule(study, things, shown)
     out = [
-        ("How to answer",
-         (f"For each {shown} you see {count} in a random order. Rank them from the most to the "
-         f"least preferred by typing the numbers separated by commas, e.g. {example(n)}. Every number must appear exactly "
-         "once; anything else is refused with a message and you can correct it.")),
+        ("How to answer", how),
         (f"At least {study.min_seconds} seconds per task",
          (f"Answers submitted sooner than {study.min_seconds} seconds after a task first appeared are automatically rejected: "
          "they are not counted, the item goes to another rater, you are told, and you move on to the next task. "
@@ -111,16 +113,21 @@ def rules(study: Study) -> list[tuple[str, str]]:
                       if study.provider == Study.Provider.PROLIFIC else "")
                    + "; your ratings are then not used.")
         out.append(("Attention checks",
-                    f"Some tasks contain a deliberately wrong candidate ({wrong}). Ranking it above the correct one fails "
-                    "the check, and you are told when that happens." + end))
+                    f"Some tasks contain a deliberately wrong candidate ({wrong}). " + (
+                        "Choosing it, or answering that the candidates are "
+                        + ("about the same" if study.protocol == Study.Protocol.PAIRWISE else "all good")
+                        + ", fails the check" if answers.is_choice(study) else
+                        "Ranking it above the correct one fails the check")
+                    + ", and you are told when that happens." + end))
     if study.requires_qualification:
         text = ""
         if study.quiz_size and pool.gold_items(study).exists():
             q = min(study.quiz_size, pool.gold_items(study).count())
             need = qualification.quiz_required_correct(q, study.quiz_pass_fraction)
             ref = "the description a person wrote for the motion" if study.kind == Study.Kind.CAPTION_RANKING else "the recorded motion"
+            first = "choosing the reference" if answers.is_choice(study) else "ranking the reference first"
             text = (f"First, {q} qualification question{'s' if q != 1 else ''}: one candidate is the reference ({ref}). You pass "
-                    f"by ranking the reference first in at least {need} of {q}. The quiz is untimed and you have one attempt; "
+                    f"by {first} in at least {need} of {q}. The quiz is untimed and you have one attempt; "
                     "if you do not pass, you will be asked to return the study, which does not count against you. ")
         text += (f"Raters with at least {study.qualify_min_approval_rate:.0%} of their reviewed work approved, over at least "
                  f"{study.qualify_min_approved_tasks} tasks, qualify without the quiz.")
@@ -131,6 +138,22 @@ def rules(study: Study) -> list[tuple[str, str]]:
     out.append(("Review",
                 "Researchers review the work. Work that ignores these rules may be returned or rejected, always with a reason."))
     return out
+
+
+def choice_rule(study: Study, things: str, shown: str) -> str:
+    """The "How to answer" rule of a choice protocol (pairwise, best of N), per-criterion studies included."""
+    crits = answers.criteria(study)
+    if study.protocol == Study.Protocol.PAIRWISE:
+        text = (f"For each {shown} you see two {things}, A and B, side by side in a random order. Choose the one you "
+                "prefer; choose “About the same” when neither is better, or “Both bad” when neither is acceptable.")
+    else:
+        m = study.shown_per_task or answers.BEST_OF_N_MAX
+        text = (f"For each {shown} you see up to {m} {things} side by side (A, B, …) in a random order. Choose the "
+                "best; choose “All good” when every one is acceptable and none stands out, or “All bad” when none is.")
+    if len(crits) > 1:
+        text += (f" Each task asks {len(crits)} questions about the same {things} (" + "; ".join(c.question for c in crits)
+                 + "); answer every one before submitting.")
+    return text + " You can choose with the mouse, by touch, or with the keys A–D (or 1–4) inside a question."
 
 
 @idempotent
@@ -195,17 +218,48 @@ def next_task(request, slug):
     return redirect("raters:task", slug=slug, task_id=task.pk)
 
 
-def _task_page(request, study, task, *, progress, problems=(), value="", status=200, preview=None):
+def _task_page(request, study, task, *, progress, problems=(), data=None, status=200, preview=None):
+    """The task page; `data`: the refused submission's form, whose values the page shows again."""
     candidates = task.candidates_in_order()
     n = len(candidates)
     wait = submission.seconds_until_submit(task, study)  # None: no countdown (the paper's rule)
-    return render(request, "raters/task.html", {
+    values = answers.entered(study, data or {})
+    context = {
         "study": study, "task": task, "item": task.item, "candidates": candidates, "n": n, "last": n - 1,
-        "example": example(n), "progress": progress, "problems": problems, "value": value, "preview": preview,
+        "example": example(n), "progress": progress, "problems": problems, "value": values.get("ranking", ""),
+        "preview": preview,
         "submit_wait": None if wait is None else {"ms": round(wait * 1000), "s": math.ceil(wait)},
         "is_caption_ranking": study.kind == Study.Kind.CAPTION_RANKING,
         "percent": round(100 * (progress["current"] - 1) / progress["total"]) if progress["total"] else 0,
-    }, status=status)
+    }
+    if not answers.is_choice(study):
+        return render(request, "raters/task.html", context, status=status)
+    context["questions"] = choice_questions(study, candidates, values)
+    context["shown"] = [{"candidate": c, "label": answers.label(k)} for k, c in enumerate(candidates)]
+    return render(request, "raters/choice_task.html", context, status=status)
+
+
+def default_question(study: Study) -> str:
+    """The question of a choice study without named criteria."""
+    pair = study.protocol == Study.Protocol.PAIRWISE
+    if study.kind == Study.Kind.CAPTION_RANKING:
+        return f"Which description matches the motion {'better' if pair else 'best'}?"
+    return f"Which motion matches the description {'better' if pair else 'best'}?"
+
+
+def choice_questions(study: Study, candidates, values: dict) -> list[dict]:
+    """One block per criterion for raters/choice_task.html: its question, field, the shown candidates as
+    options (label A–D, and the caption in a caption study) and the protocol's verdicts."""
+    caption = study.kind == Study.Kind.CAPTION_RANKING
+    out = []
+    for n, c in enumerate(answers.criteria(study)):
+        field = answers.field_name(study, c.key)
+        picks = [{"value": str(k), "label": answers.label(k), "text": cand.text if caption else f"Motion {answers.label(k)}"}
+                 for k, cand in enumerate(candidates)]
+        verdicts = [{"value": v, "text": words} for v, words in answers.VERDICTS[study.protocol].items()]
+        out.append({"n": n, "key": c.key, "field": field, "question": c.question or default_question(study),
+                    "value": values.get(field, ""), "picks": picks, "verdicts": verdicts})
+    return out
 
 
 @idempotent
@@ -239,11 +293,11 @@ def task(request, slug, task_id):
         return _where_next(mine)
 
     if request.method == "POST":
-        outcome = submission.submit(task, request.POST.get("ranking"), request.POST.get("events"))
+        outcome = submission.submit(task, request.POST, request.POST.get("events"))
         if outcome.kind in REFUSED:
             task.refresh_from_db(fields=["first_served_at"])  # the page's countdown
             page = _task_page(request, study, task, progress=assignments.progress(task), problems=outcome.problems,
-                              value=request.POST.get("ranking", "")[:200], status=400)
+                              data=request.POST, status=400)
             return _outcome_response(request, slug, outcome, page)
         return _after_submission(request, study, mine, outcome)
 
@@ -353,16 +407,22 @@ def preview_task(request, study, n):
     if n >= len(seq):
         return redirect(reverse("raters:done", args=[slug]) + "?preview=1")
     item, purpose, note = seq[n]
-    fake = Task(item=item, purpose=purpose, position=n, shown_order=pool.base_order(item, study.seed))
+    fake = Task(item=item, purpose=purpose, position=n, shown_order=pool.preview_order(study, item, purpose))
     progress = {"label": "Preview: task", "current": n + 1, "total": len(seq)}
     preview = {"note": note, "next": reverse("raters:preview_task", args=[slug, n + 1])}
     if request.method == "POST":
         try:
-            ranking = parse_ranking(request.POST.get("ranking"), len(fake.shown_order))
-        except RankingError as exc:
+            fake.answer = answers.parse_answer(study, request.POST, len(fake.shown_order))
+        except answers.AnswerError as exc:
             return _task_page(request, study, fake, progress=progress, problems=exc.problems, preview=preview,
-                              value=request.POST.get("ranking", "")[:200], status=400)
-        messages.info(request, f"Preview: {','.join(map(str, ranking))} is a valid ranking. Nothing was stored; a rater would "
-                               f"be rejected if they submitted within {study.min_seconds} s.")
+                              data=request.POST, status=400)
+        if answers.is_choice(study):
+            said = "; ".join(f"{q} {w}" if q else w for q, w in answers.in_words(study, fake))
+            messages.info(request, f"Preview: “{said}” is a valid answer. Nothing was stored; a rater would be rejected "
+                                   f"if they submitted within {study.min_seconds} s.")
+        else:
+            ranking = fake.answer[answers.first_key(study)]
+            messages.info(request, f"Preview: {','.join(map(str, ranking))} is a valid ranking. Nothing was stored; a "
+                                   f"rater would be rejected if they submitted within {study.min_seconds} s.")
         return redirect(preview["next"])
     return _task_page(request, study, fake, progress=progress, preview=preview)

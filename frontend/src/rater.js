@@ -1,8 +1,9 @@
-// Entry point for rater and researcher pages: mounts every `.motion-player`, `.motion-grid` and
-// `[data-ranking-form]` on the page (markup contract in docs/player.md).
+// Entry point for rater and researcher pages: mounts every `.motion-player`, `.motion-grid`,
+// `[data-ranking-form]` and `[data-choice-form]` on the page (markup contract in docs/player.md).
 import css from "./player.css?inline";
 import { mountPlayers, installPageShortcuts } from "./controller.js";
 import { RankingWidget } from "./ranking.js";
+import { ChoiceWidget } from "./choice.js";
 import { pageRecorder } from "./events.js";
 import { injectStyle } from "./dom.js";
 
@@ -13,6 +14,10 @@ export function mountAll(root = document) {
     form.dataset.rankingReady = "";
     return new RankingWidget(form);
   });
+  for (const form of root.querySelectorAll("form[data-choice-form]:not([data-choice-ready])")) {
+    form.dataset.choiceReady = "";
+    forms.push(new ChoiceWidget(form));
+  }
   return { controllers, forms };
 }
 
