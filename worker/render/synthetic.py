@@ -1,5 +1,5 @@
-"""A walking stick figure for both skeletons. It ships with the workers because their warm-up renders and
-describes it (worker/tasks.py: the first real task pays no first-use cost); tests, benchmarks and the pictures
+"""A walking stick figure for both skeletons. It ships with the workers because their warm-up describes it
+(worker/tasks.py: the first real task pays no first-use cost); tests, benchmarks and the pictures
 in docs/ use it too.
 
 Built from the skeleton's target offsets (metres, y up, facing +z) by swinging the limbs about their

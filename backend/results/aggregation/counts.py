@@ -146,34 +146,6 @@ def count_stats(p: Patterns, w: np.ndarray) -> dict:
     }
 
 
-def rank_histogram(data: RankingData) -> np.ndarray:
-    """(n, n) share of the rankings listing system j that put it at position k+1 (NaN: never listed); tied
-    systems count at their shared position (the best place of the tie)."""
-    p = patterns(data)
-    return count_stats(p, p.counts)["hist_share"]
-
-
-def mean_rank(data: RankingData) -> np.ndarray:
-    p = patterns(data)
-    return count_stats(p, p.counts)["mean_rank"]
-
-
-def borda(data: RankingData) -> np.ndarray:
-    """Borda score B_j = sum over rankings of the number of listed systems ranked below j, plus ½ for each
-    system tied with j (= sum of n - rank_j for complete rankings, rank_j the mid-rank when tied)."""
-    p = patterns(data)
-    return count_stats(p, p.counts)["borda"]
-
-
-def win_matrix(data: RankingData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(wins, pairs, rate): wins[a, b] = #(a above b) + ½ #(a tied with b), pairs[a, b] = #(a and b both
-    listed), rate = wins / pairs (NaN where the pair was never compared and on the diagonal).
-    Every ranking contributes all the pairs it determines; rate[a, b] + rate[b, a] = 1."""
-    p = patterns(data)
-    s = count_stats(p, p.counts)
-    return s["wins"], s["pairs"], s["win_rate"]
-
-
 def per_item_mean_ranks(data: RankingData, mask=None) -> tuple[np.ndarray, np.ndarray]:
     """(n_items, n) mean rank of each system over the rankings of each item (NaN where unseen) and the
     (n_items,) number of rankings per item. `mask` selects rankings (e.g. complete ones only)."""

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from backend.results.aggregation import RankingData
-from backend.results.aggregation.counts import borda, mean_rank, per_item_mean_ranks, rank_histogram, win_matrix
+from backend.results.aggregation.counts import per_item_mean_ranks
 from backend.results.aggregation.simulate import sample_pl
+from tests.fixtures.rank_counts import borda, mean_rank, rank_histogram, win_matrix
 
 
 def test_hand_computed_small_case():

@@ -10,6 +10,7 @@ from backend.results.aggregation import agreement as ag
 from backend.results.aggregation import plackett_luce as pl
 from backend.results.aggregation.bootstrap import cluster_bootstrap
 from backend.results.aggregation.io import from_snapshot
+from tests.fixtures import rank_counts
 
 # Systems 0..3. Ranking 1: 0 first, 1 and 2 share second place (one merged candidate), 3 last. Ranking 2: reversed.
 TIED = [[0, (1, 2), 3], [3, 2, 1, 0]]
@@ -40,7 +41,7 @@ def test_bad_tie_flags_are_refused():
 
 
 def test_rank_histogram_counts_the_shared_rank():
-    h = counts.rank_histogram(RankingData.from_lists(TIED))
+    h = rank_counts.rank_histogram(RankingData.from_lists(TIED))
     # System 1: 2nd (shared) in ranking 1, 3rd in ranking 2. System 2: 2nd in both. Nobody is 3rd in ranking 1.
     np.testing.assert_allclose(h[1], [0, 0.5, 0.5, 0])
     np.testing.assert_allclose(h[2], [0, 1.0, 0, 0])
@@ -50,16 +51,16 @@ def test_rank_histogram_counts_the_shared_rank():
 
 def test_mean_rank_borda_and_win_rates_average_over_the_tie():
     d = RankingData.from_lists(TIED)
-    np.testing.assert_allclose(counts.mean_rank(d), [2.5, (2.5 + 3) / 2, (2.5 + 2) / 2, 2.5])
+    np.testing.assert_allclose(rank_counts.mean_rank(d), [2.5, (2.5 + 3) / 2, (2.5 + 2) / 2, 2.5])
     # Borda: systems ranked below, ½ per tied one. System 1: 1 + ½ (ranking 1) + 1 (ranking 2).
-    np.testing.assert_allclose(counts.borda(d), [3, 2.5, 3.5, 3])
-    wins, pairs, rate = counts.win_matrix(d)
+    np.testing.assert_allclose(rank_counts.borda(d), [3, 2.5, 3.5, 3])
+    wins, pairs, rate = rank_counts.win_matrix(d)
     assert wins[1, 2] == 0.5 and wins[2, 1] == 1.5 and pairs[1, 2] == 2
     assert rate[1, 2] == 0.25 and rate[2, 1] == 0.75
     off = ~np.eye(4, dtype=bool)
     np.testing.assert_allclose((rate + rate.T)[off], 1.0)
     # Complete lists: Borda = Σ (n − mid-rank).
-    np.testing.assert_allclose(counts.borda(d), (4 - d.positions).sum(axis=0))
+    np.testing.assert_allclose(rank_counts.borda(d), (4 - d.positions).sum(axis=0))
 
 
 def test_plackett_luce_averages_the_likelihood_over_the_tie_two_systems():
