@@ -220,16 +220,6 @@ def embed_token_lists(model: TextMotionEvaluator, token_lists: list[list[str]], 
     return torch.cat(out).numpy()
 
 
-def embed_texts(model: TextMotionEvaluator, texts: list[str], vectorizer, batch_size: int = 256) -> np.ndarray:
-    """(N, dim) embeddings of raw texts, tokenised by the official rule (spaCy, lemmatised, lower-cased)."""
-    from worker.motion.text import tokenize_batch
-
-    for i, t in enumerate(texts):
-        if not isinstance(t, str) or not t.strip():
-            raise ValueError(f"text {i}: must be a non-empty string")
-    return embed_token_lists(model, tokenize_batch(list(texts), lowercase=True), vectorizer, batch_size)
-
-
 @torch.inference_mode()
 def embed_motions(model: TextMotionEvaluator, motions: list[np.ndarray], lengths: list[int] | None = None,
                   batch_size: int = 256) -> np.ndarray:
