@@ -23,7 +23,7 @@ ROUTES = {"worker.render_preview": {"queue": RENDER}, "worker.ping": {"queue": B
           "demo.generate": {"queue": INTERACTIVE}, "demo.describe": {"queue": INTERACTIVE},
           "demo.token_gallery": {"queue": INTERACTIVE},
           "generation.store_batch": {"queue": WEB}, "generation.batch_failed": {"queue": WEB},
-          "backend.results.aggregate_study": {"queue": WEB}}
+          "backend.results.aggregate_study": {"queue": WEB}, "backend.results.refresh_allocation": {"queue": WEB}}
 
 
 def _seconds(name: str, default: float) -> float:

@@ -51,3 +51,20 @@ def aggregate_study(self, study_id: int, fingerprint: str, params: dict | None =
 
     run_and_store(row, sd, progress=progress)
     return {"status": row.status, "fingerprint": row.fingerprint, "requested": fingerprint, "seconds": row.seconds}
+
+
+@app.task(name="backend.results.refresh_allocation", acks_late=True)
+def refresh_allocation(study_id: int) -> dict:
+    """Refit an adaptively allocated study (inline, here on the web worker) and store its systems' overlap
+    scores for the rater pool (backend/results/allocation.py). Sent by backend/raters/adaptive.py."""
+    from .allocation import store_scores
+    from .service import get_results  # here: service imports this module
+
+    study = Study.objects.get(pk=study_id)
+    if not study.adaptive_allocation:
+        return {"status": "off"}
+    result, sd = get_results(study, inline=True)
+    if result.status != AggregateResult.Status.DONE:
+        return {"status": result.status, "error": result.error}
+    scores = store_scores(study, result.payload, sd.n_accepted)
+    return {"status": "done", "n_rankings": sd.n_accepted, "systems": len(scores)}
