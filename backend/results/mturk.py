@@ -158,14 +158,67 @@ def parse_batch(text: str | bytes, item_column: str = "Input.item_id", ranking_c
                                         "requester site or save it as “CSV UTF-8”")])
 
 
+@dataclass
+class _Layout:
+    """Which columns of a file mean what, and the base of its position numbers."""
+    item_column: str
+    ranking_column: str
+    system_prefix: str
+    sys_cols: list
+    rank_cols: list
+    cand_cols: list
+    used: set
+    positions: int | None = None
+    positions_reason: str = ""
+
+    def shown(self, rec) -> list:
+        """The systems shown in this HIT: trailing empty system columns mean fewer candidates."""
+        systems = [rec.get(c, "") for c in self.sys_cols]
+        while systems and not systems[-1]:
+            systems.pop()
+        return systems
+
+
 def _parse_rows(text: str, item_column: str, ranking_column: str, system_prefix: str,
                 positions: int | None) -> ParseResult:
     res = ParseResult()
     reader = csv.DictReader(io.StringIO(text, newline=""))
-    header = reader.fieldnames or []
+    layout = _layout(reader.fieldnames or [], item_column, ranking_column, system_prefix, res)
+    if layout is None:
+        return res
+    records = [(line, {k: (v or "").strip() for k, v in rec.items() if k is not None})
+               for line, rec in enumerate(reader, start=1)]
+    if not _settle_positions(layout, records, positions, res):
+        return res
+    kept = set()
+    seen_assign: dict = {}
+    seen_pair: dict = {}
+    for line, rec in records:
+        aid = rec.get("AssignmentId", "")
+        where = f"row {line}" + (f" (AssignmentId {aid})" if aid else "")
+        row, problems = _read_row(line, rec, layout)
+        key = (rec.get("WorkerId"), rec.get(item_column))
+        problems += _repeat_problems(aid, key, seen_assign, seen_pair)
+        if problems:
+            res.errors.append(f"{where}: " + "; ".join(problems))
+            continue
+        seen_assign[aid] = line
+        seen_pair[key] = line
+        if len(row.ranking) < len(row.systems):
+            res.n_partial += 1
+        kept.update(row.columns)
+        res.rows.append(row)
+    res.kept_columns = [c for c in reader.fieldnames if c in kept]
+    if not res.rows and not res.errors:
+        res.file_errors.append("the file has a header but no rows")
+    return res
+
+
+def _layout(header, item_column, ranking_column, system_prefix, res) -> _Layout | None:
+    """The file's column layout, or None with the reasons in ``res.file_errors``."""
     if not header:
         res.file_errors.append("the file is empty or has no header row")
-        return res
+        return None
     missing = [c for c in ("HITId", "AssignmentId", "WorkerId", "AssignmentStatus", item_column) if c not in header]
     sys_cols, err = _numbered(header, system_prefix)
     if err:
@@ -180,134 +233,147 @@ def _parse_rows(text: str, item_column: str, ranking_column: str, system_prefix:
     if missing:
         res.file_errors.append("missing columns: " + "; ".join(missing))
     if res.file_errors:
-        return res
+        return None
     cand_cols = [f"Input.candidate_{k}" for k in range(1, len(sys_cols) + 1)]
     used = _USED | {item_column, ranking_column, *sys_cols, *rank_cols, *cand_cols}
-    records = [(line, {k: (v or "").strip() for k, v in rec.items() if k is not None})
-               for line, rec in enumerate(reader, start=1)]
+    return _Layout(item_column, ranking_column, system_prefix, sys_cols, rank_cols, cand_cols, used)
 
-    def n_shown(rec):
-        systems = [rec.get(c, "") for c in sys_cols]
-        while systems and not systems[-1]:
-            systems.pop()
-        return len(systems)
 
+def _settle_positions(layout: _Layout, records, positions: int | None, res: ParseResult) -> bool:
+    """Fix the base of the position numbers (given, or detected from the rows); False when it cannot be told."""
     if positions is None:
+        lists = _position_lists(records, layout.ranking_column, lambda rec: len(layout.shown(rec)))
         try:
-            positions, res.positions_reason = detect_positions(_position_lists(records, ranking_column, n_shown))
+            positions, res.positions_reason = detect_positions(lists)
         except ValueError as exc:
             res.file_errors.append(str(exc))
-            return res
+            return False
     elif positions not in (0, 1):
         raise ValueError("positions must be 0 or 1")
     else:
         res.positions_reason = f"{positions}-based, as given"
-    res.positions = positions
-    kept = set()
-    seen_assign: dict = {}
-    seen_pair: dict = {}
-    for line, rec in records:
-        aid = rec.get("AssignmentId", "")
-        where = f"row {line}" + (f" (AssignmentId {aid})" if aid else "")
-        problems = []
-        for col in ("HITId", "AssignmentId", "WorkerId", item_column):
-            if not rec.get(col):
-                problems.append(f"{col} is empty")
-        mstatus = rec.get("AssignmentStatus", "")
-        if mstatus.lower() not in STATUS_MAP:
-            problems.append(f"AssignmentStatus {mstatus!r} is not one of Submitted, Approved, Rejected")
-        systems = [rec.get(c, "") for c in sys_cols]
-        # Trailing empty system columns: fewer candidates shown in this HIT.
-        while systems and not systems[-1]:
-            systems.pop()
-        n = len(systems)
-        if any(not s for s in systems):
-            problems.append(f"{system_prefix}{systems.index('') + 1} is empty")
-        elif len(set(systems)) != n:
-            dup = next(s for s in systems if systems.count(s) > 1)
-            problems.append(f"system {dup!r} is shown twice")
-        if n < 2:
-            problems.append("fewer than two candidates shown")
-        ranking = []
-        raw = rec.get(ranking_column, "") if ranking_column in rec else ""
-        if raw:
-            parts = tokens(raw)
-            bad = [p for p in parts if not (p.isascii() and p.isdigit())]
-            if bad:
-                problems.append(f"{ranking_column} {raw!r}: {bad[0]!r} is not a position number")
-            else:
-                nums = [int(p) for p in parts]
-                dup = sorted({x for x in nums if nums.count(x) > 1})
-                low, high = positions, n - 1 + positions
-                out = [x for x in nums if not low <= x <= high]
-                if dup:
-                    problems.append(f"{ranking_column} {raw!r} lists {', '.join(map(str, dup))} twice")
-                elif out:
-                    problems.append(f"{ranking_column} {raw!r} refers to position {out[0]}, but positions run "
-                                    f"{low}–{high} for the {n} candidates shown ({res.positions_reason})")
-                else:
-                    ranking = [x - positions for x in nums]
-        elif rank_cols:
-            vals = [rec.get(c, "") for c in rank_cols[:n]]
-            given = [(k, v) for k, v in enumerate(vals) if v]
-            if not given:
-                problems.append("no answer: Answer.rank_1 … are all empty")
-            elif any(not v.isdigit() for _, v in given):
-                problems.append(f"Answer.rank_k values must be whole numbers (got {', '.join(v for _, v in given)})")
-            else:
-                ranks = [int(v) for _, v in given]
-                if len(set(ranks)) != len(ranks):
-                    problems.append(f"Answer.rank_k gives rank {next(r for r in ranks if ranks.count(r) > 1)} twice")
-                elif min(ranks) < 1 or max(ranks) > n:
-                    problems.append(f"Answer.rank_k values must be between 1 and {n}")
-                else:
-                    ranking = [k for k, _ in sorted(given, key=lambda kv: int(kv[1]))]
+    res.positions = layout.positions = positions
+    layout.positions_reason = res.positions_reason
+    return True
+
+
+def _read_row(line: int, rec: dict, layout: _Layout) -> tuple[BatchRow | None, list]:
+    """One data row as a BatchRow, or None and every problem found in it (repeats are checked by the caller)."""
+    problems = [f"{col} is empty" for col in ("HITId", "AssignmentId", "WorkerId", layout.item_column) if not rec.get(col)]
+    mstatus = rec.get("AssignmentStatus", "")
+    if mstatus.lower() not in STATUS_MAP:
+        problems.append(f"AssignmentStatus {mstatus!r} is not one of Submitted, Approved, Rejected")
+    systems = layout.shown(rec)
+    problems += _system_problems(systems, layout.system_prefix)
+    ranking = _ranking(rec, len(systems), layout, problems)
+    if ranking and len(ranking) < 2:
+        problems.append("the ranking lists fewer than two candidates")
+    work, limit, times = _timing(rec, problems)
+    if problems:
+        return None, problems
+    n = len(systems)
+    return BatchRow(
+        line=line, hit_id=rec["HITId"], assignment_id=rec["AssignmentId"], worker_id=rec["WorkerId"],
+        status=STATUS_MAP[mstatus.lower()], mturk_status=mstatus, item_id=rec[layout.item_column], systems=systems,
+        candidates=[rec.get(c, "") for c in layout.cand_cols[:n]], ranking=ranking, work_seconds=work,
+        accept_time=times["AcceptTime"], submit_time=times["SubmitTime"], item_text=rec.get("Input.text", ""),
+        feedback=rec.get("RequesterFeedback", ""), time_limit=limit,
+        columns={k: v for k, v in rec.items() if k not in layout.used and v}), []
+
+
+def _system_problems(systems: list, system_prefix: str) -> list:
+    problems = []
+    if any(not s for s in systems):
+        problems.append(f"{system_prefix}{systems.index('') + 1} is empty")
+    elif len(set(systems)) != len(systems):
+        dup = next(s for s in systems if systems.count(s) > 1)
+        problems.append(f"system {dup!r} is shown twice")
+    if len(systems) < 2:
+        problems.append("fewer than two candidates shown")
+    return problems
+
+
+def _ranking(rec: dict, n: int, layout: _Layout, problems: list) -> list:
+    """0-based display positions, best first, from the ranking column or else the Answer.rank_k columns."""
+    column = layout.ranking_column
+    raw = rec.get(column, "") if column in rec else ""
+    if raw:
+        return _ranking_from_list(raw, n, layout, problems)
+    if layout.rank_cols:
+        return _ranking_from_ranks([rec.get(c, "") for c in layout.rank_cols[:n]], n, problems)
+    problems.append(f"{column} is empty")
+    return []
+
+
+def _ranking_from_list(raw: str, n: int, layout: _Layout, problems: list) -> list:
+    column, positions = layout.ranking_column, layout.positions
+    parts = tokens(raw)
+    bad = [p for p in parts if not (p.isascii() and p.isdigit())]
+    if bad:
+        problems.append(f"{column} {raw!r}: {bad[0]!r} is not a position number")
+        return []
+    nums = [int(p) for p in parts]
+    dup = sorted({x for x in nums if nums.count(x) > 1})
+    low, high = positions, n - 1 + positions
+    out = [x for x in nums if not low <= x <= high]
+    if dup:
+        problems.append(f"{column} {raw!r} lists {', '.join(map(str, dup))} twice")
+    elif out:
+        problems.append(f"{column} {raw!r} refers to position {out[0]}, but positions run "
+                        f"{low}–{high} for the {n} candidates shown ({layout.positions_reason})")
+    else:
+        return [x - positions for x in nums]
+    return []
+
+
+def _ranking_from_ranks(vals: list, n: int, problems: list) -> list:
+    given = [(k, v) for k, v in enumerate(vals) if v]
+    if not given:
+        problems.append("no answer: Answer.rank_1 … are all empty")
+    elif any(not v.isdigit() for _, v in given):
+        problems.append(f"Answer.rank_k values must be whole numbers (got {', '.join(v for _, v in given)})")
+    else:
+        ranks = [int(v) for _, v in given]
+        if len(set(ranks)) != len(ranks):
+            problems.append(f"Answer.rank_k gives rank {next(r for r in ranks if ranks.count(r) > 1)} twice")
+        elif min(ranks) < 1 or max(ranks) > n:
+            problems.append(f"Answer.rank_k values must be between 1 and {n}")
         else:
-            problems.append(f"{ranking_column} is empty")
-        if ranking and len(ranking) < 2:
-            problems.append("the ranking lists fewer than two candidates")
-        work = _seconds(rec, "WorkTimeInSeconds", problems)
-        limit = _seconds(rec, "AssignmentDurationInSeconds", problems)
-        if work is not None and limit is not None and work > limit:
-            problems.append(f"WorkTimeInSeconds {work:g} is longer than the HIT's time limit "
-                            f"(AssignmentDurationInSeconds {limit:g})")
-        times = {}
-        for col in ("AcceptTime", "SubmitTime"):
-            try:
-                times[col] = parse_time(rec.get(col, ""))
-            except ValueError:
-                problems.append(f"{col} {rec.get(col)!r} is not a time MTurk writes (e.g. 'Tue Mar 08 02:11:36 PST 2022')")
-                times[col] = None
-        if times["AcceptTime"] and times["SubmitTime"]:
-            span = (times["SubmitTime"] - times["AcceptTime"]).total_seconds()
-            if span < 0:
-                problems.append("SubmitTime is before AcceptTime")
-            elif work is not None and work > span + 1:
-                problems.append(f"WorkTimeInSeconds {work:g} is longer than SubmitTime − AcceptTime ({span:g} s)")
-        if aid and aid in seen_assign:
-            problems.append(f"AssignmentId appears again (first in row {seen_assign[aid]})")
-        key = (rec.get("WorkerId"), rec.get(item_column))
-        if all(key) and key in seen_pair:
-            problems.append(f"worker {key[0]} already ranked item {key[1]!r} in row {seen_pair[key]}")
-        if problems:
-            res.errors.append(f"{where}: " + "; ".join(problems))
-            continue
-        seen_assign[aid] = line
-        seen_pair[key] = line
-        if len(ranking) < n:
-            res.n_partial += 1
-        extra = {k: v for k, v in rec.items() if k not in used and v}
-        kept.update(extra)
-        res.rows.append(BatchRow(
-            line=line, hit_id=rec["HITId"], assignment_id=aid, worker_id=rec["WorkerId"],
-            status=STATUS_MAP[mstatus.lower()], mturk_status=mstatus, item_id=rec[item_column], systems=systems,
-            candidates=[rec.get(c, "") for c in cand_cols[:n]], ranking=ranking, work_seconds=work,
-            accept_time=times["AcceptTime"], submit_time=times["SubmitTime"], item_text=rec.get("Input.text", ""),
-            feedback=rec.get("RequesterFeedback", ""), time_limit=limit, columns=extra))
-    res.kept_columns = [c for c in header if c in kept]
-    if not res.rows and not res.errors:
-        res.file_errors.append("the file has a header but no rows")
-    return res
+            return [k for k, _ in sorted(given, key=lambda kv: int(kv[1]))]
+    return []
+
+
+def _timing(rec: dict, problems: list) -> tuple[float | None, float | None, dict]:
+    """(WorkTimeInSeconds, AssignmentDurationInSeconds, {AcceptTime, SubmitTime}), checked against each other."""
+    work = _seconds(rec, "WorkTimeInSeconds", problems)
+    limit = _seconds(rec, "AssignmentDurationInSeconds", problems)
+    if work is not None and limit is not None and work > limit:
+        problems.append(f"WorkTimeInSeconds {work:g} is longer than the HIT's time limit "
+                        f"(AssignmentDurationInSeconds {limit:g})")
+    times = {}
+    for col in ("AcceptTime", "SubmitTime"):
+        try:
+            times[col] = parse_time(rec.get(col, ""))
+        except ValueError:
+            problems.append(f"{col} {rec.get(col)!r} is not a time MTurk writes (e.g. 'Tue Mar 08 02:11:36 PST 2022')")
+            times[col] = None
+    if times["AcceptTime"] and times["SubmitTime"]:
+        span = (times["SubmitTime"] - times["AcceptTime"]).total_seconds()
+        if span < 0:
+            problems.append("SubmitTime is before AcceptTime")
+        elif work is not None and work > span + 1:
+            problems.append(f"WorkTimeInSeconds {work:g} is longer than SubmitTime − AcceptTime ({span:g} s)")
+    return work, limit, times
+
+
+def _repeat_problems(aid: str, key: tuple, seen_assign: dict, seen_pair: dict) -> list:
+    """An assignment, or a worker's ranking of an item, that an earlier accepted row already holds."""
+    problems = []
+    if aid and aid in seen_assign:
+        problems.append(f"AssignmentId appears again (first in row {seen_assign[aid]})")
+    if all(key) and key in seen_pair:
+        problems.append(f"worker {key[0]} already ranked item {key[1]!r} in row {seen_pair[key]}")
+    return problems
 
 
 def _seconds(rec, col, problems) -> float | None:
