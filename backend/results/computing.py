@@ -9,7 +9,6 @@ Settings (Django settings or environment variables of the same name):
 """
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import time
@@ -64,12 +63,7 @@ def rater_aware_payload(sd: StudyData, payload: dict) -> dict | None:
 
 
 def load(study) -> StudyData:
-    """The study's data, with its protocol twins' (mixed designs): their data changes the results too."""
-    sd = load_study(study, analysis_params(study))
-    sd.twins = [load_study(t, analysis_params(t)) for t in protocols.twins(study)]
-    if sd.twins:
-        sd.fingerprint = hashlib.sha256("|".join([sd.fingerprint] + [t.fingerprint for t in sd.twins]).encode()).hexdigest()
-    return sd
+    return load_study(study, analysis_params(study))
 
 
 def compute_payload(sd: StudyData, progress=None) -> dict:

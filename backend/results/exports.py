@@ -286,7 +286,7 @@ STUDY_FIELDS = ["slug", "title", "kind", "status", "instructions", "consent_text
                 "ratings_per_item", "items_per_assignment", "min_seconds", "require_full_playback",
                 "assignment_timeout_minutes", "requires_qualification", "quiz_size", "quiz_pass_fraction",
                 "qualify_min_approval_rate", "qualify_min_approved_tasks", "attention_check_rate", "max_failed_checks",
-                "provider", "seed", "realise_model_captions"]
+                "provider", "seed", "realise_model_captions", "protocol", "shown_per_task", "criteria"]
 
 
 def _clip(c):
@@ -308,7 +308,8 @@ def snapshot(study, params: dict | None = None) -> dict:
     content = {
         "study": {**{f: getattr(study, f) for f in STUDY_FIELDS},
                   "created_at": _iso(study.created_at), "published_at": _iso(study.published_at),
-                  "closed_at": _iso(study.closed_at)},
+                  "closed_at": _iso(study.closed_at),
+                  "compare_with": study.compare_with.slug if study.compare_with_id else None},
         "systems": [{"id": s.id, "name": s.name, "kind": s.kind, "generator": s.generator, "checkpoint": s.checkpoint,
                      "decoding": s.decoding, "description": s.description} for s in systems],
         "items": [{"id": it.id, "external_id": it.external_id, "text": it.text, "is_gold": it.is_gold,
@@ -321,7 +322,8 @@ def snapshot(study, params: dict | None = None) -> dict:
                         for a in assignments],
         "tasks": [{"id": t.id, "rater": pseudo[t.assignment_id], "item": t.item.external_id, "purpose": t.purpose,
                    "position": t.position, "shift": t.shift, "shown_order": t.shown_order, "ranking": t.ranking,
-                   "ranked_candidates": t.ranked_candidates, "status": t.status, "seconds": t.seconds_taken}
+                   "ranked_candidates": t.ranked_candidates, "answer": t.answer, "status": t.status,
+                   "seconds": t.seconds_taken}
                   for t in tasks],
         "analysis": {"aggregation_version": VERSION, "params": params or {}},
     }

@@ -76,7 +76,15 @@ def _seconds(a, b):
     return float("nan")
 
 
-def load_study(study: Study, params: dict | None = None) -> StudyData:
+def twin_studies(study: Study) -> list:
+    """The protocol twins of a mixed design: the study's compare_with and the studies that name it."""
+    out = [study.compare_with] if study.compare_with_id else []
+    return out + [s for s in Study.objects.filter(compare_with=study).exclude(pk=study.pk).order_by("id") if s not in out]
+
+
+def load_study(study: Study, params: dict | None = None, with_twins: bool = True) -> StudyData:
+    """The study's accepted rows; with its protocol twins' data (mixed designs) beside, whose changes change
+    this study's fingerprint too."""
     params = dict(params or {})
     items = list(Item.objects.filter(study=study).regular().order_by("id"))
     item_index = {it.id: k for k, it in enumerate(items)}
@@ -154,11 +162,14 @@ def load_study(study: Study, params: dict | None = None) -> StudyData:
     metrics = _load_metrics(study, item_index, sys_index, len(items), n, fp)
     fp.update(json.dumps({"systems": [(s.id, s.name, s.kind) for s in systems], "params": params,
                           "version": VERSION, "items": len(items)}, sort_keys=True).encode())
+    twins = [load_study(t, params, with_twins=False) for t in twin_studies(study)] if with_twins else []
+    for t in twins:
+        fp.update(t.fingerprint.encode())
     return StudyData(study=study, systems=systems, items=items, raters=raters, assignments=assignments, data=data,
                      task_ids=task_ids, status_counts=dict(status_counts), attention=dict(attention),
                      per_rater_status={k: dict(v) for k, v in per_rater.items()}, metrics=metrics,
                      fingerprint=fp.hexdigest(), params=params, answers=answers_col, shown_ids=shown_ids,
-                     groups=merged, cand_sys=cand_sys)
+                     groups=merged, cand_sys=cand_sys, twins=twins)
 
 
 def candidate_groups(cands) -> dict:

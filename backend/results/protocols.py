@@ -35,14 +35,7 @@ def is_choice(study) -> bool:
 
 
 def needs_section(study) -> bool:
-    return is_choice(study) or len(study.criteria or []) >= 2 or bool(twins(study))
-
-
-def twins(study) -> list:
-    """The studies this one is compared with: its compare_with and those that name it."""
-    out = [study.compare_with] if study.compare_with_id else []
-    out += [s for s in Study.objects.filter(compare_with=study).exclude(pk=study.pk).order_by("id") if s not in out]
-    return out
+    return is_choice(study) or len(study.criteria or []) >= 2
 
 
 def _answer(sd: StudyData, k: int, key: str):

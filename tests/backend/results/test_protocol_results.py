@@ -141,6 +141,9 @@ def test_pairwise_study_page_and_exports(rc, researcher):
     assert summary["protocol"] == "pairwise" and summary["by_criterion"]["overall"]["model"] == "davidson"
     # the ranking-only exports say why they are empty instead of failing
     assert rc.get("/results/pw/export/summary.csv").status_code == 409
+    # the frozen snapshot carries the protocol and every answer
+    snap = json.loads(rc.get("/results/pw/export/snapshot.json").content)["content"]
+    assert snap["study"]["protocol"] == "pairwise" and snap["tasks"][0]["answer"]["overall"]["verdict"]
 
 
 def test_best_of_n_study_page_and_pairs(rc, researcher):
