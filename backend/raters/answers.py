@@ -14,19 +14,13 @@ criterion is the radio group `choice-<key>` whose values are the display index (
 A bad submission raises AnswerError naming every problem; the caller stores nothing and shows the page
 again with the rater's values (`entered`).
 """
-import re
 from dataclasses import dataclass
 
 from backend.raters.ranking import RankingError, parse_ranking
 from backend.studies.models import Study
+from backend.studies.protocols import DEFAULT_KEY
 
-DEFAULT_KEY = "overall"
 LABELS = "ABCD"  # the screen names of the shown candidates of a choice protocol (keys A–D and 1–4)
-PAIRWISE_SHOWN = 2
-BEST_OF_N_MIN, BEST_OF_N_MAX = 2, 4
-MAX_CRITERIA = 6
-MAX_QUESTION_CHARS = 300
-_KEY = re.compile(r"[a-z0-9]+(?:[-_][a-z0-9]+)*")
 
 # The verdicts each choice protocol offers besides a pick, with the words raters and researchers read.
 VERDICTS = {
@@ -61,48 +55,6 @@ def criteria(study: Study) -> list[Criterion]:
 def first_key(study: Study) -> str:
     """The criterion whose answer fills Task.ranking and decides attention checks and the quiz."""
     return criteria(study)[0].key
-
-
-def clean_criteria(value) -> list[dict]:
-    """Validate a study's criteria: [] or two or more {"key", "question"} with distinct slug keys. Raises
-    ValueError with a sentence per problem (TypeError when it is not a list at all)."""
-    if value in (None, ""):
-        return []
-    if not isinstance(value, list):
-        raise TypeError("Criteria must be a list of {key, question}.")
-    problems, out, seen = [], [], set()
-    for n, c in enumerate(value, 1):
-        if not isinstance(c, dict) or set(c) != {"key", "question"}:
-            problems.append(f"Criterion {n} must have exactly a key and a question.")
-            continue
-        key, question = str(c["key"]).strip(), " ".join(str(c["question"]).split())
-        if not _KEY.fullmatch(key) or len(key) > 40:
-            problems.append(f"Criterion {n}: the key '{key[:40]}' must be lower-case letters, digits, - or _ "
-                            "(at most 40 characters), e.g. matches-text.")
-        elif key in seen:
-            problems.append(f"Criterion {n}: the key '{key}' is used twice.")
-        if not question:
-            problems.append(f"Criterion {n} has no question.")
-        elif len(question) > MAX_QUESTION_CHARS:
-            problems.append(f"Criterion {n}: the question is longer than {MAX_QUESTION_CHARS} characters.")
-        seen.add(key)
-        out.append({"key": key, "question": question})
-    if len(out) == 1 and not problems:
-        problems.append("One question is the study's own: leave the criteria empty, or name two or more.")
-    if len(value) > MAX_CRITERIA:
-        problems.append(f"At most {MAX_CRITERIA} criteria per study.")
-    if problems:
-        raise ValueError(" ".join(problems))
-    return out
-
-
-def shown_per_task(study: Study, available: int) -> int:
-    """How many candidates a task of an item with `available` (unmerged) candidates shows."""
-    if study.protocol == Study.Protocol.PAIRWISE:
-        return min(PAIRWISE_SHOWN, available)
-    if study.protocol == Study.Protocol.BEST_OF_N:
-        return min(study.shown_per_task or BEST_OF_N_MAX, available)
-    return available
 
 
 def field_name(study: Study, key: str) -> str:

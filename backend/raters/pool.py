@@ -32,6 +32,7 @@ from django.db.models import Count, Q
 
 from backend.raters import adaptive, answers, clock
 from backend.raters.models import Assignment, Task
+from backend.studies import protocols
 from backend.studies.models import Item, Study, System
 
 MAX_CHECK_RATE = 0.5
@@ -258,7 +259,7 @@ def preview_order(study: Study, item: Item, purpose: str) -> list[int]:
     order = base_order(item, study.seed)
     if not answers.is_choice(study):
         return order
-    m = answers.shown_per_task(study, len(order))
+    m = protocols.shown_per_task(study, len(order))
     if purpose == Task.Purpose.RATING:
         return choice_window(order, m, 0, (study.seed, "order", item.pk))
     anchors, others = _anchors(item)
@@ -269,7 +270,7 @@ def _make_choice_task(assignment: Assignment, item: Item, purpose: str, now, ord
                       position: int | None) -> Task:
     """make_task for the pairwise and best-of-N protocols: which m candidates the task shows, and where."""
     study = assignment.study
-    m = answers.shown_per_task(study, len(order))
+    m = protocols.shown_per_task(study, len(order))
     expires = now + timedelta(minutes=study.assignment_timeout_minutes)
     if purpose == Task.Purpose.RATING:
         parts = (study.seed, "order", item.pk)

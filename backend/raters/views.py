@@ -23,7 +23,7 @@ from backend.dbretry import idempotent
 from backend.raters import answers, assignments, pool, providers, qualification, submission
 from backend.raters.models import Assignment, Task
 from backend.raters.ranking import example
-from backend.studies import access
+from backend.studies import access, protocols
 from backend.studies.access import study_view
 from backend.studies.models import Candidate, Item, Study
 
@@ -147,7 +147,7 @@ def choice_rule(study: Study, things: str, shown: str) -> str:
         text = (f"For each {shown} you see two {things}, A and B, side by side in a random order. Choose the one you "
                 "prefer; choose “About the same” when neither is better, or “Both bad” when neither is acceptable.")
     else:
-        m = study.shown_per_task or answers.BEST_OF_N_MAX
+        m = study.shown_per_task or protocols.BEST_OF_N_MAX
         text = (f"For each {shown} you see up to {m} {things} side by side (A, B, …) in a random order. Choose the "
                 "best; choose “All good” when every one is acceptable and none stands out, or “All bad” when none is.")
     if len(crits) > 1:

@@ -6,6 +6,7 @@ from django import forms
 from django.conf import settings
 from django.utils.text import slugify
 
+from backend.studies import protocols
 from backend.studies.models import Study
 
 PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}"
@@ -13,6 +14,7 @@ PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}
 # Fields shown in groups on the create/edit page, in tab order.
 FIELDSETS = [
     ("Basics", ["kind", "title", "slug", "instructions", "consent_text"]),
+    ("Protocol", ["protocol", "shown_per_task", "criteria", "adaptive_allocation"]),
     ("Design", ["candidates_per_item", "keep_duplicate_candidates", "realise_model_captions", "ratings_per_item", "items_per_assignment",
                 "min_seconds",
                 "show_submit_countdown", "require_full_playback", "assignment_timeout_minutes", "seed"]),
@@ -27,10 +29,46 @@ CODE_RE = re.compile(r"[A-Za-z0-9_-]+")
 RESERVED_SLUGS = {"new"}  # /studies/new/ is the create page
 
 # What cannot change once raters may have seen the study (their tasks were built from these).
-LOCKED_WHEN_LIVE = ["kind", "slug", "candidates_per_item", "keep_duplicate_candidates", "seed"]
+LOCKED_WHEN_LIVE = ["kind", "slug", "candidates_per_item", "keep_duplicate_candidates", "seed", "protocol",
+                    "shown_per_task", "criteria"]
+_KEYED_LINE = re.compile(r"([a-z0-9]+(?:[-_][a-z0-9]+)*)\s*:\s*(.+)")
+
+
+class CriteriaField(forms.CharField):
+    """The study's named questions, one per line ("natural: Which motion looks natural?", or just the question,
+    whose key is then made from it); adding or removing a line adds or removes a question. Empty: the
+    protocol's one question."""
+
+    widget = forms.Textarea
+
+    def prepare_value(self, value):
+        if isinstance(value, list):
+            return "\n".join(f"{c['key']}: {c['question']}" for c in value)
+        return value
+
+    def to_python(self, value):
+        if isinstance(value, list):
+            return protocols.clean_criteria(value)
+        out = []
+        for line in (value or "").splitlines():
+            line = line.strip()
+            if not line:
+                continue
+            keyed = _KEYED_LINE.fullmatch(line)
+            key, question = (keyed.group(1), keyed.group(2)) if keyed else (slugify(line)[:40].strip("-"), line)
+            out.append({"key": key, "question": question})
+        try:
+            return protocols.clean_criteria(out)
+        except (TypeError, ValueError) as exc:
+            raise forms.ValidationError(str(exc)) from exc
 
 
 class StudyForm(forms.ModelForm):
+    criteria = CriteriaField(
+        required=False, label="Questions (per-criterion)",
+        help_text="Two or more named questions asked about the same candidates in every task, one per line "
+                  "(e.g. “matches-text: Which motion matches the description?” and “natural: Which looks "
+                  "natural?”), each answered with the protocol. Empty: one question. Pairwise and best of N only.")
     completion_redirect = forms.URLField(
         required=False, assume_scheme="https", max_length=200, label="Completion redirect URL",
         help_text="Where raters go when they finish; {code} is replaced by the outcome's code. "
@@ -41,6 +79,8 @@ class StudyForm(forms.ModelForm):
         fields = [name for _, names in FIELDSETS for name in names]
         widgets = {
             "kind": forms.RadioSelect,
+            "protocol": forms.RadioSelect,
+            "criteria": forms.Textarea(attrs={"rows": 3}),
             "provider": forms.RadioSelect,
             "instructions": forms.Textarea(attrs={"rows": 6}),
             "consent_text": forms.Textarea(attrs={"rows": 4}),
@@ -50,6 +90,8 @@ class StudyForm(forms.ModelForm):
         }
         labels = {
             "consent_text": "Consent text",
+            "shown_per_task": "Candidates shown per task (best of N)",
+            "adaptive_allocation": "Adaptive allocation: rate first the items whose systems are least settled",
             "min_seconds": "Minimum seconds per item",
             "show_submit_countdown": "Show raters when Submit becomes possible (a countdown to the minimum)",
             "assignment_timeout_minutes": "Assignment timeout (minutes)",
@@ -81,6 +123,7 @@ class StudyForm(forms.ModelForm):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.fields["slug"].required = False
+        self.fields["protocol"].required = False  # a form (or client) that does not name it keeps the study's
         if not self.instance.pk:
             self.initial.setdefault("seed", secrets.randbelow(2**31))
             self.initial.setdefault("invite_token", secrets.token_urlsafe(9))
@@ -121,6 +164,9 @@ class StudyForm(forms.ModelForm):
             raise forms.ValidationError(f"Another study already uses the slug “{slug}”.")
         return slug
 
+    def clean_protocol(self):
+        return self.cleaned_data.get("protocol") or self.instance.protocol or Study.Protocol.RANKING
+
     def clean(self):
         data = super().clean()
         get = data.get
@@ -130,6 +176,7 @@ class StudyForm(forms.ModelForm):
             self.add_error("attention_check_rate", "At most half of the tasks can be attention checks (0.5).")
         if (get("attention_check_rate") or 0) > 0 and not get("max_failed_checks"):
             self.add_error("max_failed_checks", "With attention checks on, allow at least 1 failed check.")
+        self._clean_protocol(data)
         if get("assignment_timeout_minutes") == 0:
             self.add_error("assignment_timeout_minutes", "Give raters at least 1 minute.")
         provider = get("provider")
@@ -152,6 +199,19 @@ class StudyForm(forms.ModelForm):
                 self.add_error(f, f"Same code as “{self.fields[used[code]].label}”: each outcome needs its own code.")
             used.setdefault(code, f)
         return data
+
+
+    def _clean_protocol(self, data):
+        protocol, shown, n = data.get("protocol"), data.get("shown_per_task"), data.get("candidates_per_item")
+        if data.get("criteria") and protocol == Study.Protocol.RANKING:
+            self.add_error("criteria", "Named questions are asked with the pairwise or best-of-N protocol; a ranking "
+                                       "task asks one question. Choose one of those protocols, or leave this empty.")
+        if shown is not None and protocol != Study.Protocol.BEST_OF_N:
+            self.add_error("shown_per_task", "Only best of N shows a chosen number of candidates (ranking shows every "
+                                             "candidate, pairwise two): leave this empty.")
+        elif shown is not None and n and shown > n:
+            self.add_error("shown_per_task", f"Best of N cannot show {shown} candidates when each item has {n} "
+                                             f"(candidates per item): choose at most {n}.")
 
 
 class ImportForm(forms.Form):

@@ -6,8 +6,8 @@ backend/studies/status.py's.
 """
 from django.db.models import Count, Q
 
-from backend.studies import duplicates
-from backend.studies.models import Item, Study, System
+from backend.studies import duplicates, protocols
+from backend.studies.models import Candidate, Item, Study, System
 from backend.studies.ordering import natural_key
 
 MAX_LISTED = 10  # per kind of problem; the rest are counted
@@ -92,8 +92,44 @@ def settings_problems(study: Study, items) -> list[str]:
                         f"{rated} item(s) to rate{f' ({gold} gold item(s) are quiz questions only)' if gold else ''}, "
                         f"and a rater never rates an item twice: set “items per assignment” to at most {rated} or "
                         f"import more items")
+    problems += protocol_problems(study, items)
     if study.min_seconds >= study.assignment_timeout_minutes * 60:
         problems.append(f"the minimum of {study.min_seconds} s per task is not shorter than the assignment timeout "
                         f"({study.assignment_timeout_minutes} min), so no task could be submitted in time: lower the "
                         f"minimum or raise the timeout")
+    return problems
+
+
+def protocol_summary(study: Study) -> str:
+    """The protocol in one sentence for the publish summary and the study page."""
+    text = study.get_protocol_display()
+    if study.protocol == Study.Protocol.BEST_OF_N:
+        text += f"; {study.shown_per_task or protocols.BEST_OF_N_MAX} candidates side by side per task"
+    if study.criteria:
+        text += f"; {len(study.criteria)} questions per task: " + "; ".join(f"“{c['question']}”" for c in study.criteria)
+    return text
+
+
+def protocol_problems(study: Study, items) -> list[str]:
+    """Protocol settings the items cannot meet: best of N showing more candidates than an item has (after
+    identical ones are merged), per-criterion questions on a ranking, a pair of one candidate."""
+    problems = []
+    if study.criteria and study.protocol == Study.Protocol.RANKING:
+        problems.append("named questions (per-criterion) are asked with the pairwise or best-of-N protocol, not with a "
+                        "ranking: choose one of those protocols or remove the questions")
+    if study.protocol == Study.Protocol.RANKING:
+        return problems
+    want = protocols.PAIRWISE_SHOWN if study.protocol == Study.Protocol.PAIRWISE else (
+        study.shown_per_task or protocols.BEST_OF_N_MAX)
+    shown: dict = {}
+    for item_id in Candidate.objects.filter(item__in=items, merged_into__isnull=True).values_list("item_id", flat=True):
+        shown[item_id] = shown.get(item_id, 0) + 1
+    short = [f"{i.external_id} ({shown.get(i.pk, 0)})" for i in items if shown.get(i.pk, 0) < want]
+    if study.protocol == Study.Protocol.BEST_OF_N and study.shown_per_task and study.shown_per_task > study.candidates_per_item:
+        problems.append(f"best of N is set to show {study.shown_per_task} candidates per task, but each item has "
+                        f"{study.candidates_per_item}: set “candidates shown per task” to at most "
+                        f"{study.candidates_per_item}")
+    elif short:
+        what = "a pair" if study.protocol == Study.Protocol.PAIRWISE else f"the {want} candidates best of N shows per task"
+        problems.append(_listed(f"{len(short)} item(s) have too few distinct candidates for {what}", short))
     return problems

@@ -9,7 +9,7 @@ from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_POST
 
-from backend.studies import access, duplicates, previews, publishing
+from backend.studies import access, duplicates, previews, publishing, twins
 from backend.studies import status as study_status
 from backend.studies.access import EDIT, OWN, VIEW, researcher_required, study_view
 from backend.studies.forms import ImportForm, StudyForm
@@ -102,6 +102,7 @@ def study_detail(request, study):
                                                      .values_list("role", flat=True).first()),
         "shares": study.shares.select_related("user") if is_owner else [],
         "roles": StudyShare.Role.choices,
+        "protocol_choices": [(value, label.split(" (")[0].lower()) for value, label in Study.Protocol.choices],
         "preview_url": f"/r/{study.slug}/?preview=1",
         "review_url": f"/studies/{study.slug}/work/",
         "results_url": f"/results/{study.slug}/",
@@ -181,6 +182,22 @@ def study_merge_duplicates(request, study):
                                   "rank is credited to every system that produced it." if n else
                          "No identical candidates to merge.")
     return redirect(reverse("studies:detail", args=[study.slug]) + "#ready-h")
+
+
+@require_POST
+@study_view(EDIT)
+def study_twin(request, study):
+    """"Create a <protocol> twin of this study": the same items and candidates asked with another protocol."""
+    try:
+        twin = twins.make_twin(study, request.POST.get("protocol", ""), request.user)
+    except twins.TwinRefused as exc:
+        messages.error(request, f"No twin was made: {exc}")
+        return redirect("studies:detail", slug=study.slug)
+    study_status.refresh_readiness(twin)
+    messages.success(request, f"Created “{twin.title}”, a {twin.get_protocol_display().split(' (')[0].lower()} twin "
+                              f"of “{study.title}” with the same {twin.items.count()} items and their candidates. "
+                              "Check its settings, then publish it beside the original.")
+    return redirect("studies:detail", slug=twin.slug)
 
 
 @require_POST

@@ -5,17 +5,16 @@ import pytest
 from backend.raters.answers import (
     AnswerError,
     answer_for,
-    clean_criteria,
     criteria,
     describe,
     entered,
     field_name,
     in_words,
     parse_answer,
-    shown_per_task,
 )
 from backend.raters.models import Task
 from backend.studies.models import Study
+from backend.studies.protocols import clean_criteria, shown_per_task
 
 TWO = [{"key": "matches-text", "question": "Which matches the text?"},
        {"key": "natural", "question": "Which looks natural?"}]

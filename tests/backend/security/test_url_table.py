@@ -94,6 +94,7 @@ TABLE = {
     "studies:import_problems": E,
     "studies:import_confirm": E,
     "studies:merge_duplicates": E,
+    "studies:twin": E,
     "rating:publish": E,
     "rating:progress": V,
     "rating:progress_json": V,
