@@ -120,7 +120,10 @@ MEDIA_ROOT = Path(os.environ.get("MEDIA_ROOT", VAR / "media"))
 MEDIA_URL = "/media/"
 STORAGES = {
     "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
-    "staticfiles": {"BACKEND": "whitenoise.storage.CompressedStaticFilesStorage"},
+    # Content-hashed names (frontend/rater.<hash>.js) from collectstatic's manifest, so a deploy never serves a
+    # browser a stale cached bundle; whatever serves static runs collectstatic first (scripts/setup.sh, the
+    # Dockerfile, the test stack). The tests' own storage: tests/conftest.py.
+    "staticfiles": {"BACKEND": "whitenoise.storage.CompressedManifestStaticFilesStorage"},
 }
 WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 

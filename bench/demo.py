@@ -66,6 +66,8 @@ def load_average() -> str:
 
 def start_server(env: dict, port: int, log: Path) -> subprocess.Popen:
     subprocess.run([sys.executable, "manage.py", "migrate", "--noinput", "-v0"], cwd=ROOT, env=env, check=True)
+    # the pages name static files by content hash, from the manifest collectstatic writes (backend/settings.py)
+    subprocess.run([sys.executable, "manage.py", "collectstatic", "--noinput", "-v0"], cwd=ROOT, env=env, check=True)
     proc = subprocess.Popen([sys.executable, "manage.py", "runserver", "--noreload", "--skip-checks",
                              f"127.0.0.1:{port}"], cwd=ROOT, env=env,
                             stdout=log.open("w"), stderr=subprocess.STDOUT)

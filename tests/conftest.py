@@ -17,6 +17,20 @@ hypothesis_settings.register_profile("fuzz", max_examples=2000, deadline=None, s
 hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _unhashed_static_files():
+    """The site names static files by content hash from collectstatic's manifest (backend/settings.py); tests
+    render pages without a collectstatic run, and the live server serves /static/ from the finders, which know
+    only the plain names: plain names here. tests/backend/test_static_manifest.py runs collectstatic with the
+    site's storage and checks the hashed names it serves."""
+    from django.conf import settings
+    from django.test import override_settings
+
+    storages = {**settings.STORAGES, "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"}}
+    with override_settings(STORAGES=storages):
+        yield
+
+
 @pytest.fixture(autouse=True)
 def _fresh_rate_limits():
     """Rate-limit counters (backend/ratelimit.py) live in the cache, which outlives a test: each test starts
