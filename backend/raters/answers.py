@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from backend.raters.ranking import RankingError, parse_ranking
 from backend.studies.models import Study
-from backend.studies.protocols import DEFAULT_KEY
+from backend.studies.protocols import BEST_OF_N_MAX, DEFAULT_KEY, PAIRWISE_SHOWN
 
 LABELS = "ABCD"  # the screen names of the shown candidates of a choice protocol (keys A–D and 1–4)
 
@@ -162,3 +162,22 @@ def in_words(study: Study, task) -> list[tuple[str, str]]:
             words = "both bad"
         out.append((c.question, words))
     return out
+
+
+def tally(study: Study, tasks) -> list[dict]:
+    """Accepted answers of a choice study counted per question, in words (for the progress page): the picks
+    by screen position, so a lean towards A shows, then the verdicts. [] for a ranking."""
+    if not is_choice(study):
+        return []
+    crits = criteria(study)
+    m = PAIRWISE_SHOWN if study.protocol == Study.Protocol.PAIRWISE else (study.shown_per_task or BEST_OF_N_MAX)
+    counts = [dict.fromkeys([f"picked {label(k)}" for k in range(m)]
+                            + [describe({"verdict": v}) for v in VERDICTS[study.protocol]], 0) for _ in crits]
+    for task in tasks:
+        for n, c in enumerate(crits):
+            words = describe(answer_for(task, c.key))
+            if words in counts[n]:
+                counts[n][words] += 1
+    both = {"all bad": "both bad"} if study.protocol == Study.Protocol.PAIRWISE else {}
+    return [{"question": c.question, "counts": [{"answer": both.get(w, w), "n": k} for w, k in counts[n].items()]}
+            for n, c in enumerate(crits)]

@@ -1,6 +1,7 @@
 """Live numbers of a study for the researcher's progress page and its JSON endpoint (read-only queries)."""
 from django.db.models import Count, Q
 
+from backend.raters import answers
 from backend.raters.models import Assignment, Task
 from backend.studies.models import Item, Study
 from backend.studies.ordering import natural_key
@@ -56,5 +57,8 @@ def study_progress(study: Study) -> dict:
         },
         "ratings": {"done": done, "wanted": total, "fraction": round(done / total, 4) if total else 0.0},
         "items_complete": sum(1 for r in rows if r["accepted"] >= wanted),
+        # A choice study's accepted answers in words, per question (backend/raters/answers.py).
+        "answers": answers.tally(study, tasks.filter(purpose=Task.Purpose.RATING, status=T.ACCEPTED)
+                                 .only("answer", "ranking")),
         "items": rows,
     }

@@ -7,7 +7,7 @@ from django.db.models import Count, Q
 from django.shortcuts import get_object_or_404, redirect, render
 from django.views.decorators.http import require_POST
 
-from backend.raters import qualification, review
+from backend.raters import answers, qualification, review
 from backend.raters.models import Assignment, Task
 from backend.studies.access import EDIT, VIEW, study_view
 
@@ -31,6 +31,19 @@ def assignment_list(request, study):
     })
 
 
+def _answers_in_words(study, task, cands) -> list[str]:
+    """A choice task's answer per question, in words with the system picked ("picked B (TM2T)", "both bad")."""
+    if not answers.is_choice(study) or task.answer is None:
+        return []
+    out = []
+    for (question, words), c in zip(answers.in_words(study, task), answers.criteria(study), strict=True):
+        k = answers.picked(answers.answer_for(task, c.key))
+        if k is not None and k < len(task.shown_order) and task.shown_order[k] in cands:
+            words += f" ({cands[task.shown_order[k]].system.name})"
+        out.append(f"{question} {words}" if question else words)
+    return out
+
+
 @study_view(VIEW)
 def assignment_detail(request, study, pk):
     assignment = get_object_or_404(Assignment.objects.select_related("rater"), pk=pk, study=study)
@@ -38,7 +51,8 @@ def assignment_detail(request, study, pk):
     for t in assignment.tasks.select_related("item"):
         cands = {c.pk: c for c in t.item.candidates.select_related("system")}
         rows.append({"task": t, "shown": [cands[c].system.name for c in t.shown_order if c in cands],
-                     "ranked": [cands[c].system.name for c in (t.ranked_candidates or []) if c in cands]})
+                     "ranked": [cands[c].system.name for c in (t.ranked_candidates or []) if c in cands],
+                     "answers": _answers_in_words(study, t, cands)})
     return render(request, "raters/review_assignment.html", {
         "study": study, "assignment": assignment, "rows": rows, "record": qualification.approval_record(assignment.rater),
         "min_words": review.MIN_REASON_WORDS,

@@ -159,3 +159,20 @@ def test_rules_and_preview_follow_the_protocol(rc):
     response = rc.post(f"/r/{study.slug}/preview/0/", {"choice-matches-text": "1", "choice-natural": "all_bad"},
                               follow=True)
     assert "Which matches the text? picked B; Which looks natural? both bad" in response.content.decode()
+
+
+def test_review_and_progress_pages_show_the_answers_in_words(rc):
+    study = live_study(protocol=Study.Protocol.PAIRWISE, criteria=TWO, items_per_assignment=1)
+    c = rater(study)
+    task = next_task(c, study)
+    post(c, task, {"choice-matches-text": "1", "choice-natural": "all_bad"})
+    picked = task.item.candidates.get(pk=task.shown_order[1]).system.name
+    page = html.unescape(rc.get(f"/studies/{study.slug}/work/{task.assignment.pk}/").content.decode())
+    assert f"Which matches the text? picked B ({picked})" in page and "Which looks natural? both bad" in page
+    progress = rc.get(f"/studies/{study.slug}/progress.json").json()["answers"]
+    assert progress == [
+        {"question": "Which matches the text?", "counts": [{"answer": "picked A", "n": 0}, {"answer": "picked B", "n": 1},
+                                                        {"answer": "about the same", "n": 0}, {"answer": "both bad", "n": 0}]},
+        {"question": "Which looks natural?", "counts": [{"answer": "picked A", "n": 0}, {"answer": "picked B", "n": 0},
+                                                     {"answer": "about the same", "n": 0}, {"answer": "both bad", "n": 1}]}]
+    assert "Accepted answers" in rc.get(f"/studies/{study.slug}/progress/").content.decode()
