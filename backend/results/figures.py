@@ -409,9 +409,9 @@ def _protocol_view(payload, s):
 
 
 def _protocol_n(s):
-    what = "comparisons" if s["protocol"] == "pairwise" else "answers"
+    what = "answers"
     b = s.get("bootstrap") or {}
-    n = s.get("n_comparisons", s.get("n_tasks"))
+    n = round(s["n_answers"]) if "n_answers" in s else s.get("n_tasks")
     return f"{_n_text(n, 'accepted ' + what)} · bootstrap over raters × items, {b.get('n_boot', 0)} resamples"
 
 

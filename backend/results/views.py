@@ -223,13 +223,17 @@ def protocol_page(p: dict) -> dict | None:
     return {"protocol": pr["protocol"], "label": pr["protocol_label"], "choice": pr["choice"], "sections": sections,
             "criteria": pr["criteria"], "comparison": _comparison_rows(comparison, questions) if comparison else None,
             "mixed": [_comparison_rows(m, {}) | {k: m[k] for k in ("study", "title", "protocol_label", "n_shared_items")}
-                      for m in mixed]}
+                      | {"protocol_short": SHORT_PROTOCOL.get(m["protocol"], m["protocol"])} for m in mixed]}
+
+
+SHORT_PROTOCOL = {"ranking": "ranking", "pairwise": "pairwise", "best_of_n": "best-of-N"}
 
 
 def _comparison_rows(c: dict, questions: dict) -> dict:
     keys = c["keys"]
-    rows = [{"label": r["label"], "cells": [r[k] for k in keys]} for r in c["systems"]
-            if any(r[k]["theta"] is not None for k in keys)]
+    rows = sorted(({"label": r["label"], "cells": [r[k] for k in keys]} for r in c["systems"]
+                   if any(r[k]["theta"] is not None for k in keys)),
+                  key=lambda r: (r["cells"][0]["theta"] is None, -(r["cells"][0]["theta"] or 0)))
     heads = [questions.get(k) or k for k in keys]
     return {"heads": heads, "rows": rows, "bootstrap": c["bootstrap"],
             "pairs": [{**pr, "a_label": questions.get(pr["a"]) or pr["a"], "b_label": questions.get(pr["b"]) or pr["b"]}

@@ -298,6 +298,7 @@ def summarise(data: PairwiseData, labels=None, n_boot: int = 1000, scheme: str =
             "both_bad_share": point["system_both_bad"][j], "both_bad_share_ci": _ci(ci["system_both_bad"], j),
             "tie_share": point["system_tie"][j]})
     return {"protocol": "pairwise", "model": "davidson", "labels": labels, "n_comparisons": data.m,
+            "n_answers": float(data.weight.sum()),
             "both_bad_rule": both_bad, "fitted": f is not None, "systems": systems,
             "fitted_systems": [] if f is None else f.systems.tolist(),
             "nu": point["nu"], "nu_ci": [ci["nu"][0], ci["nu"][1]] if f is not None else [None, None],
