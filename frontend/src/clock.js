@@ -23,6 +23,7 @@ export class Clock {
     this.playing = false;
     this.anchorPos = 0;
     this.anchorTime = now;
+    this.ticked = { frame: 0, from: 0, to: 0, ended: false };
     if (playing) this.play(now);
   }
 
@@ -37,7 +38,8 @@ export class Clock {
   }
 
   /** Advance to `now`: stops at the last frame when not looping. Returns {frame, from, to, ended}:
-   * the absolute positions passed since the previous tick are (from, to]. */
+   * the absolute positions passed since the previous tick are (from, to]. The same object each time
+   * (overwritten by the next tick), so a display frame allocates nothing. */
   tick(now) {
     const from = this.lastPos ?? this.position(now);
     let to = this.position(now);
@@ -49,7 +51,12 @@ export class Clock {
       ended = true;
     }
     this.lastPos = to;
-    return { frame: frameAtPosition(to, this.nFrames, this.loop), from, to, ended };
+    const t = this.ticked;
+    t.frame = frameAtPosition(to, this.nFrames, this.loop);
+    t.from = from;
+    t.to = to;
+    t.ended = ended;
+    return t;
   }
 
   _reanchor(pos, now) {

@@ -282,6 +282,7 @@ export class Controller {
     reset.addEventListener("click", () => this.viewState.reset());
     this.fps = fps;
     this.nFrames = nFrames;
+    this.shownFlags = {}; // what the buttons show now: compared field by field, no string per frame
     this.syncControls(0);
   }
 
@@ -294,9 +295,11 @@ export class Controller {
     // Called on every drawn frame: touch the DOM only where something changed (style and layout work
     // per frame would cost the renderer its time).
     const playing = this.clock.playing;
-    const flags = `${playing}|${this.clock.speed}|${this.loop}|${this.viewState.follow}|${this.viewState.trace}`;
-    if (flags !== this.shownFlags) {
-      this.shownFlags = flags;
+    const shown = this.shownFlags;
+    const v = this.viewState;
+    if (shown.playing !== playing || shown.speed !== this.clock.speed || shown.loop !== this.loop ||
+        shown.follow !== v.follow || shown.trace !== v.trace) {
+      Object.assign(shown, { playing, speed: this.clock.speed, loop: this.loop, follow: v.follow, trace: v.trace });
       this.playBtn.textContent = playing ? "❚❚" : "▶";
       this.playBtn.setAttribute("aria-label", playing ? "Pause (Space)" : "Play (Space)");
       for (const btn of this.speedBtns) btn.setAttribute("aria-pressed", String(Number(btn.dataset.speed) === this.clock.speed));

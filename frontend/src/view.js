@@ -3,6 +3,7 @@
 // The view knows nothing about time: the controller tells it which frame to show.
 import * as THREE from "three";
 import data from "./generated/skeletons.json";
+import { FigureMesh, ShadowMesh } from "./figure.js";
 
 export const STYLE = data.style;
 export const SKELETONS = data.skeletons;
@@ -31,16 +32,17 @@ export function webglAvailable() {
   return gpuInfo().webgl2;
 }
 
-/** A ground grid of one-cell segments: long lines reaching behind the camera were dropped by
- * software rasterisers after clipping. */
+/** A ground grid of two-cell segments: long lines reaching behind the camera were dropped by software
+ * rasterisers after clipping, and one-cell segments cost them twice the line set-ups. */
 function gridLines(half, cell, colour) {
   const n = Math.round((2 * half) / cell);
   const pts = [];
   for (let i = 0; i <= n; i++) {
     const u = -half + i * cell;
-    for (let k = 0; k < n; k++) {
+    for (let k = 0; k < n; k += 2) {
       const a = -half + k * cell;
-      pts.push(u, 0, a, u, 0, a + cell, a, 0, u, a + cell, 0, u);
+      const b = -half + Math.min(k + 2, n) * cell;
+      pts.push(u, 0, a, u, 0, b, a, 0, u, b, 0, u);
     }
   }
   const geom = new THREE.BufferGeometry();
@@ -161,30 +163,50 @@ export class ViewState {
   }
 }
 
+const EXACT_SRGB_OUTPUT = /vec4 sRGBTransferOETF\( in vec4 value \) \{[^}]*\}/;
+// Ian Taylor's fit of the sRGB curve from three square roots (within 0.5/255 of it), linear near black as
+// the curve itself is.
+const FAST_SRGB_OUTPUT = `vec4 sRGBTransferOETF( in vec4 value ) {
+	vec3 a = sqrt( max( value.rgb, 0.0 ) ), b = sqrt( a ), c = sqrt( b );
+	vec3 fit = 0.585122381 * a + 0.783140355 * b - 0.368262736 * c;
+	return vec4( mix( fit, value.rgb * 12.92, vec3( lessThanEqual( value.rgb, vec3( 0.0031308 ) ) ) ), value.a );
+}`;
+
+/** Software renderers evaluate pow() per pixel in software: the sRGB output curve was a third of a frame
+ * there. Swap three.js's shader chunk for a square-root fit before the first program is compiled; returns
+ * whether the chunk had the expected form (a vitest test pins it, so an upgrade of three.js that changes
+ * it is seen). */
+export function useFastSrgbOutput(chunks = THREE.ShaderChunk) {
+  if (!EXACT_SRGB_OUTPUT.test(chunks.colorspace_pars_fragment)) return false;
+  chunks.colorspace_pars_fragment = chunks.colorspace_pars_fragment.replace(EXACT_SRGB_OUTPUT, FAST_SRGB_OUTPUT);
+  return true;
+}
+
 let parts = null;
 /** Geometry and materials every view shares (one copy on the GPU however many players a page has). */
 function sharedParts() {
   if (parts) return parts;
-  const soft = gpuInfo().software; // fewer triangles where the CPU rasterises them
+  const soft = gpuInfo().software; // fewer triangles and cheaper shading where the CPU rasterises them
+  if (soft) useFastSrgbOutput();
   parts = {
-    material: new THREE.MeshStandardMaterial({ roughness: 0.55, metalness: 0.05 }),
-    sphere: new THREE.SphereGeometry(1, soft ? 12 : 16, soft ? 8 : 12),
-    cylinder: new THREE.CylinderGeometry(1, 1, 1, soft ? 8 : 12),
-    // soft shadow: a blurred blob on the ground under every joint and bone middle (a shadow map
-    // costs a software renderer more than the whole rest of the frame)
-    blobGeom: new THREE.PlaneGeometry(1, 1).rotateX(-Math.PI / 2),
+    // Lambert (diffuse only) where the CPU shades each pixel: the physically based material's specular
+    // term cost a software renderer twice as much for a highlight these matte capsules barely show.
+    material: soft ? new THREE.MeshLambertMaterial({ vertexColors: true })
+      : new THREE.MeshStandardMaterial({ roughness: 0.55, metalness: 0.05, vertexColors: true }),
+    // a software renderer's time goes with the triangle count: a joint is 5-10 pixels across there
+    sphere: new THREE.SphereGeometry(1, soft ? 8 : 16, soft ? 6 : 12),
+    // open ended: the joint spheres, wider than the bones, cover the ends
+    cylinder: new THREE.CylinderGeometry(1, 1, 1, soft ? 8 : 12, 1, true),
+    // soft shadow: a blurred blob on the ground under every joint (a shadow map costs a software
+    // renderer more than the whole rest of the frame)
     blobMat: new THREE.MeshBasicMaterial({
-      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 6, depthWrite: false, color: 0x000000,
+      map: softShadowTexture(), transparent: true, opacity: STYLE.shadow_opacity / 4, depthWrite: false, color: 0x000000,
     }),
   };
   return parts;
 }
 
-const UP = new THREE.Vector3(0, 1, 0);
-const SCRATCH = {
-  m: new THREE.Matrix4(), q: new THREE.Quaternion(), pa: new THREE.Vector3(), pb: new THREE.Vector3(),
-  dir: new THREE.Vector3(), scale: new THREE.Vector3(),
-};
+const SCRATCH = { pa: new THREE.Vector3() };
 
 export class SkeletonView {
   /** `frameHalf`: half extents (m) of the box the camera frames around the clip's centre; a grid
@@ -203,9 +225,12 @@ export class SkeletonView {
     this.element = host; // the stage: a Surface draws this view into its rectangle
     this.onScreen = true;
     this.target = new THREE.Vector3();
+    this.fitKey = {}; // the orbit and aspect the camera distance was fitted for
     this.scene = new THREE.Scene();
-    this.scene.background = new THREE.Color(STYLE.background);
-    this.scene.fog = new THREE.Fog(STYLE.background, 10, 100);
+    // The floor is the backdrop itself: no ground plane, whose pixels (most of a view) cost a software
+    // renderer more than the figure; the grid and the shadow show where the floor is, fog fades them out.
+    this.scene.background = new THREE.Color(STYLE.ground);
+    this.scene.fog = new THREE.Fog(STYLE.ground, 10, 100);
     this.camera = new THREE.PerspectiveCamera(STYLE.fov_deg, 4 / 3, 0.05, 500);
     this._buildScene(clip);
   }
@@ -219,38 +244,21 @@ export class SkeletonView {
 
     const [cx, , cz] = this.centre;
     const size = Math.ceil(Math.max(4, 2.4 * this.radius) / 0.5) * 0.5;
-    const ground = new THREE.Mesh(
-      new THREE.PlaneGeometry(size * 2, size * 2),
-      // Unlit: a flat floor under these two lights is one colour (hemisphere 1.6 + sun 1.8 x cos 32 deg,
-      // over pi, is 0.995 of its albedo), and it covers most pixels, which a software renderer shades
-      // one by one. Pushed back in depth so the grid lines and shadow on it never z-fight with it.
-      new THREE.MeshBasicMaterial({ color: STYLE.ground, polygonOffset: true, polygonOffsetFactor: 2, polygonOffsetUnits: 2 }),
-    );
-    ground.rotation.x = -Math.PI / 2;
-    ground.position.set(cx, this.floor, cz);
-    s.add(ground);
     // 0.5 m cells, coarser on big grounds so far lines do not shimmer; fog fades the horizon
     const cell = [0.5, 1, 2, 5, 10].find((c) => (size * 2) / c <= 48) ?? 20;
     const grid = gridLines(size, cell, STYLE.grid);
     grid.position.set(cx, this.floor + 0.001, cz);
     s.add(grid);
 
-    const colour = (side) => new THREE.Color(STYLE[side] ?? STYLE.centre);
-    const sides = sidesFor(clip.skeleton, this.nJ);
-    const { material, sphere, cylinder, blobGeom, blobMat } = sharedParts();
-    this.joints = new THREE.InstancedMesh(sphere, material, this.nJ);
-    for (let j = 0; j < this.nJ; j++) this.joints.setColorAt(j, colour(sides[j]));
+    const { material, sphere, cylinder, blobMat } = sharedParts();
     this.bones = bonesFor(clip.skeleton, this.nJ);
-    this.boneMesh = new THREE.InstancedMesh(cylinder, material, Math.max(1, this.bones.length));
-    this.boneMesh.count = this.bones.length;
-    this.bones.forEach(([, , side], b) => this.boneMesh.setColorAt(b, colour(side)));
-    this.blobs = new THREE.InstancedMesh(blobGeom, blobMat, this.nJ + this.bones.length);
-    this.blobs.renderOrder = 1;
-    for (const m of [this.joints, this.boneMesh, this.blobs]) {
-      m.frustumCulled = false;
-      m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
-      s.add(m);
-    }
+    this.figure = new FigureMesh({
+      nJoints: this.nJ, bones: this.bones, sides: sidesFor(clip.skeleton, this.nJ),
+      colourOf: (side) => new THREE.Color(STYLE[side] ?? STYLE.centre),
+      sphere, cylinder, material, jointRadius: STYLE.joint_radius, boneRadius: STYLE.bone_radius,
+    });
+    this.shadow = new ShadowMesh(this.nJ, this.floor, blobMat);
+    s.add(this.figure.mesh, this.shadow.mesh);
 
     const n = clip.nFrames;
     const trace = new Float32Array(n * 3);
@@ -271,61 +279,20 @@ export class SkeletonView {
     return out.set(this.clip.positions[o], this.clip.positions[o + 1], this.clip.positions[o + 2]);
   }
 
-  // Per-frame work writes into these scratch objects: a new frame allocates nothing (a software renderer's
-  // frame budget is small, and garbage collection pauses show as dropped frames in a grid of six).
+  // A new frame writes into buffers made once: it allocates nothing (a software renderer's frame budget is
+  // small, and garbage collection pauses show as dropped frames in a grid of six).
   showFrame(f) {
     if (f === this.frame) return false;
     this.frame = f;
-    const { m, q, pa, pb, dir, scale } = SCRATCH;
-    const jr = STYLE.joint_radius;
-    scale.set(jr, jr, jr);
-    q.identity();
-    for (let j = 0; j < this.nJ; j++) {
-      m.compose(this.jointAt(f, j, pa), q, scale);
-      this.joints.setMatrixAt(j, m);
-    }
-    const br = STYLE.bone_radius;
-    for (let i = 0; i < this.bones.length; i++) {
-      const [a, b] = this.bones[i];
-      this.jointAt(f, a, pa);
-      this.jointAt(f, b, pb);
-      dir.subVectors(pb, pa);
-      const len = dir.length();
-      q.setFromUnitVectors(UP, len > 1e-9 ? dir.divideScalar(len) : UP);
-      scale.set(br, Math.max(len, 1e-6), br);
-      m.compose(pa.add(pb).multiplyScalar(0.5), q, scale);
-      this.boneMesh.setMatrixAt(i, m);
-    }
-    this.placeShadow(f);
-    this.joints.instanceMatrix.needsUpdate = true;
-    this.boneMesh.instanceMatrix.needsUpdate = true;
-    this.blobs.instanceMatrix.needsUpdate = true;
+    const offset = f * this.nJ * 3;
+    this.figure.setPose(this.clip.positions, offset);
+    this.shadow.setPose(this.clip.positions, offset);
     return true;
   }
 
-  placeShadow(f) {
-    const { m, q, pa, pb, scale } = SCRATCH;
-    q.identity();
-    const put = (i, p) => {
-      const h = Math.max(0, p.y - this.floor);
-      const size = 0.22 + 0.3 * Math.min(h, 1.8); // higher parts cast wider, fainter blobs
-      p.y = this.floor + 0.002;
-      scale.set(size, 1, size);
-      m.compose(p, q, scale);
-      this.blobs.setMatrixAt(i, m);
-    };
-    for (let j = 0; j < this.nJ; j++) put(j, this.jointAt(f, j, pa));
-    for (let i = 0; i < this.bones.length; i++) {
-      const [a, b] = this.bones[i];
-      put(this.nJ + i, this.jointAt(f, a, pa).add(this.jointAt(f, b, pb)).multiplyScalar(0.5));
-    }
-  }
-
-  /** Displayed (instance) position of joint j: what is on screen, for tests. */
+  /** Displayed position of joint j (read back from the drawn mesh): what is on screen, for tests. */
   displayedJoint(j) {
-    const m = new THREE.Matrix4();
-    this.joints.getMatrixAt(j, m);
-    return new THREE.Vector3().setFromMatrixPosition(m);
+    return this.figure.jointCentre(j);
   }
 
   updateCamera() {
@@ -336,9 +303,9 @@ export class SkeletonView {
       target.set(root.x, this.centre[1], root.z);
     }
     // the fitted distance depends only on the orbit, the aspect and follow: recomputed when they change
-    const key = `${v.azimuth}|${v.elevation}|${v.follow}|${this.camera.aspect}`;
-    if (key !== this.fitKey) {
-      this.fitKey = key;
+    const k = this.fitKey;
+    if (k.azimuth !== v.azimuth || k.elevation !== v.elevation || k.follow !== v.follow || k.aspect !== this.camera.aspect) {
+      Object.assign(k, { azimuth: v.azimuth, elevation: v.elevation, follow: v.follow, aspect: this.camera.aspect });
       const ce = Math.cos(v.elevation);
       this.dir = [ce * Math.sin(v.azimuth), Math.sin(v.elevation), ce * Math.cos(v.azimuth)];
       const half = v.follow ? [1.1, Math.max(1, this.half[1]), 1.1] : this.half;
