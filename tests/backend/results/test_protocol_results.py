@@ -229,3 +229,14 @@ def test_motion_study_pairs_are_clips_for_a_prompt(rc, researcher):
     p = _prefs(rc, "mot")[0]
     assert "prompt" in p and "motion" not in p and p["prompt"].startswith("a person does thing")
     assert p["chosen"].startswith("/clips/") and p["chosen"].endswith(".mclip") and p["chosen"] != p["rejected"]
+
+
+def test_export_study_writes_the_protocol_files(tmp_path, researcher):
+    from django.core.management import call_command
+
+    make(researcher, "offline", "best_of_n", shown=2, n_items=4, n_raters=3)
+    call_command("export_study", "offline", "--out", str(tmp_path), "--no-figures", stdout=io.StringIO())
+    lines = (tmp_path / "preferences.jsonl").read_text().splitlines()
+    assert len(lines) == 12 and all(json.loads(x)["derivation"] == "best_of_n" for x in lines)  # best of 2: one pair
+    assert json.loads((tmp_path / "protocol_summary.json").read_text())["protocol"] == "best_of_n"
+    assert (tmp_path / "answers.csv").read_text().count("\n") == 13

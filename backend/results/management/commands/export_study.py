@@ -37,6 +37,11 @@ class Command(BaseCommand):
         write("rankings.csv", exports.rankings_csv(study))
         write("rankings.json", exports.rankings_json(study))
         write("snapshot.json", exports.snapshot_json(study, sd.params))
+        write("answers.csv", exports.answers_csv(study))
+        write("answers.json", exports.answers_json(study))
+        write("preferences.jsonl", exports.preferences_jsonl(study))
+        if payload.get("protocol_results"):
+            write("protocol_summary.json", exports.protocol_summary_json(payload))
         if payload.get("summary") and payload.get("win"):
             write("summary.csv", exports.summary_csv(payload))
             write("summary.json", exports.summary_json(payload))
