@@ -9,7 +9,7 @@ from django.test import Client
 from playwright.sync_api import expect
 
 from backend.raters import clock
-from backend.results.demo import build_demo_study
+from backend.results.simulated import build_simulated_study
 from backend.studies.models import Study
 from tests.e2e.a11y import axe_violations, vnu_errors
 from tests.fixtures import accounts
@@ -46,7 +46,7 @@ def product(settings, tmp_path, django_user_model):
     user = accounts.researcher("ada")
     Study.objects.filter(pk__in=[cap.pk, mot.pk]).update(owner=user)  # the walk sees them as their owner
     cap.refresh_from_db()
-    build_demo_study(user, slug="demo", n_items=6, raters_per_item=2, seed=3)
+    build_simulated_study(user, slug="demo", n_items=6, raters_per_item=2, seed=3)
     yield {"cap": cap, "mot": mot, "user": user}
     clock.reset()
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from playwright.sync_api import expect
 
-from backend.results.demo import build_demo_study
+from backend.results.simulated import build_simulated_study
 
 ROOT = Path(__file__).resolve().parents[2]
 FIGURES = ["rank_distribution", "mean_rank", "pl_worth", "win_rate", "cd_diagram", "agreement", "position_bias",
@@ -15,7 +15,7 @@ FIGURES = ["rank_distribution", "mean_rank", "pl_worth", "win_rate", "cd_diagram
 
 def test_results_page_renders_every_figure(live_server, page, screenshot, researcher, researcher_cookie, settings):
     settings.RESULTS_BOOTSTRAP = 1000
-    build_demo_study(researcher, slug="tm2t-captions", n_items=20, raters_per_item=3, seed=7,
+    build_simulated_study(researcher, slug="tm2t-captions", n_items=20, raters_per_item=3, seed=7,
                      title="TM2T caption ranking (simulated)")
     page.context.add_cookies([researcher_cookie])
     page.set_viewport_size({"width": 1280, "height": 1800})

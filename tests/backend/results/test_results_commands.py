@@ -1,4 +1,4 @@
-"""export_study, import_mturk_batch, seed_results_demo, the snapshot round trip and the web-queue task."""
+"""export_study, import_mturk_batch, seed_simulated_study, the snapshot round trip and the web-queue task."""
 import json
 from io import StringIO
 from unittest import mock
@@ -11,9 +11,9 @@ from backend.raters.models import Assignment, Task
 from backend.results import computing, service
 from backend.results.aggregation import analyse
 from backend.results.aggregation.io import from_snapshot, verify_snapshot
-from backend.results.demo import build_demo_study
 from backend.results.exports import snapshot
 from backend.results.models import AggregateResult
+from backend.results.simulated import build_simulated_study
 from backend.results.tasks import aggregate_study
 from backend.studies.models import Study
 
@@ -33,9 +33,9 @@ def _fast(settings):
     settings.RESULTS_BOOTSTRAP = 200
 
 
-def test_seed_results_demo_runs_twice(researcher):
+def test_seed_simulated_study_runs_twice(researcher):
     for _ in range(2):  # the second run replaces the first study (its tasks used to protect its items)
-        call_command("seed_results_demo", "--slug", "again", "--items", "4", "--owner", "researcher", stdout=StringIO())
+        call_command("seed_simulated_study", "--slug", "again", "--items", "4", "--owner", "researcher", stdout=StringIO())
     from backend.studies.models import Study
 
     study = Study.objects.get(slug="again")
@@ -44,7 +44,7 @@ def test_seed_results_demo_runs_twice(researcher):
 
 
 def test_seed_and_export_study(tmp_path, researcher):
-    call_command("seed_results_demo", "--slug", "seeded", "--items", "8", "--owner", "researcher", stdout=StringIO())
+    call_command("seed_simulated_study", "--slug", "seeded", "--items", "8", "--owner", "researcher", stdout=StringIO())
     out = StringIO()
     call_command("export_study", "seeded", "--out", str(tmp_path / "x"), stdout=out)
     names = {p.name for p in (tmp_path / "x").iterdir()}
@@ -60,7 +60,7 @@ def test_seed_and_export_study(tmp_path, researcher):
 
 
 def test_snapshot_hash_and_reanalysis_match_the_page(researcher):
-    study = build_demo_study(researcher, slug="snap", n_items=12, seed=11)
+    study = build_simulated_study(researcher, slug="snap", n_items=12, seed=11)
     snap = json.loads(json.dumps(snapshot(study, computing.analysis_params(study))))
     assert verify_snapshot(snap)
     assert all(not k.startswith("prolific") for a in snap["content"]["assignments"] for k in [a["rater"]])
@@ -139,7 +139,7 @@ def test_import_no_create_requires_existing_items(tmp_path, researcher):
 
 
 def test_web_queue_task_reports_progress_and_stores_the_result(researcher):
-    study = build_demo_study(researcher, slug="task", n_items=10, seed=2)
+    study = build_simulated_study(researcher, slug="task", n_items=10, seed=2)
     sd = computing.load(study)
     calls = []
     with mock.patch.object(aggregate_study, "update_state", side_effect=lambda **kw: calls.append(kw)):
@@ -179,7 +179,7 @@ def test_task_sends_through_the_backend_app_while_another_app_is_current():
 
 
 def test_task_for_data_that_changed_replaces_the_stale_row(researcher):
-    study = build_demo_study(researcher, slug="stale", n_items=6, seed=4)
+    study = build_simulated_study(researcher, slug="stale", n_items=6, seed=4)
     old = computing.load(study)
     stale = AggregateResult.objects.create(study=study, fingerprint=old.fingerprint, status="queued")
     Task.objects.filter(assignment__study=study, status="accepted").first().delete()

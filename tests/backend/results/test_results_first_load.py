@@ -6,8 +6,8 @@ from unittest import mock
 import pytest
 
 from backend.results import computing, figures, service, views
-from backend.results.demo import build_demo_study
 from backend.results.models import AggregateResult
+from backend.results.simulated import build_simulated_study
 from backend.studies.models import Candidate, Study
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
@@ -30,7 +30,7 @@ HEAVY = [(computing, "compute_payload"), (computing, "analyse"), (computing, "re
 
 
 def test_first_load_after_aggregation_renders_stored_rows(rc, researcher):
-    study = build_demo_study(researcher, slug="fast", n_items=12, raters_per_item=3, seed=5)
+    study = build_simulated_study(researcher, slug="fast", n_items=12, raters_per_item=3, seed=5)
     cand = Candidate.objects.filter(item__study=study).exclude(text="").first() or \
         Candidate.objects.filter(item__study=study).first()
     Candidate.objects.filter(pk=cand.pk).update(text="a person walks forward for four steps",
@@ -59,7 +59,7 @@ def test_first_load_after_aggregation_renders_stored_rows(rc, researcher):
 
 
 def test_a_result_stored_before_the_page_rows_still_renders(rc, researcher):
-    study = build_demo_study(researcher, slug="old", n_items=8, raters_per_item=3, seed=6)
+    study = build_simulated_study(researcher, slug="old", n_items=8, raters_per_item=3, seed=6)
     result, _ = service.get_results(study, inline=True)
     p = dict(result.payload)
     p.pop("page")

@@ -8,8 +8,8 @@ from unittest import mock
 import pytest
 
 from backend.raters.models import Assignment, Rater, Task
-from backend.results.demo import build_demo_study
 from backend.results.models import AggregateResult, MetricScore
+from backend.results.simulated import build_simulated_study
 from backend.studies.models import Candidate, Item, Study, System
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
@@ -26,7 +26,7 @@ def _fast(settings):
 
 @pytest.fixture
 def demo(researcher):
-    return build_demo_study(researcher, slug="demo", n_items=20, raters_per_item=3, seed=3)
+    return build_simulated_study(researcher, slug="demo", n_items=20, raters_per_item=3, seed=3)
 
 
 def _page(client, slug):

@@ -7,8 +7,8 @@ import time
 
 import pytest
 
-from backend.results.demo import build_demo_study
 from backend.results.models import AggregateResult
+from backend.results.simulated import build_simulated_study
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 
@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 def test_large_study_aggregates_in_the_web_worker(web_worker, rc, researcher, settings):
     settings.RESULTS_INLINE_MAX_RANKINGS = 10
     settings.RESULTS_BOOTSTRAP = 400
-    study = build_demo_study(researcher, slug="big", n_items=30, raters_per_item=3, seed=5)
+    study = build_simulated_study(researcher, slug="big", n_items=30, raters_per_item=3, seed=5)
     html = rc.get("/results/big/").content.decode()
     assert 'id="progress-card"' in html
     row = AggregateResult.objects.get(study=study)

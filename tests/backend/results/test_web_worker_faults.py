@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from backend.results.demo import build_demo_study
 from backend.results.models import AggregateResult
+from backend.results.simulated import build_simulated_study
 
 pytestmark = [pytest.mark.integration, pytest.mark.postgres, pytest.mark.slow]
 
@@ -25,7 +25,7 @@ def pool_children(pid: int) -> list[int]:
 def test_aggregation_survives_its_worker_process_killed_mid_job(web_worker, rc, researcher, settings):
     settings.RESULTS_INLINE_MAX_RANKINGS = 10
     settings.RESULTS_BOOTSTRAP = 3000
-    study = build_demo_study(researcher, slug="killed", n_items=30, raters_per_item=3, seed=7)
+    study = build_simulated_study(researcher, slug="killed", n_items=30, raters_per_item=3, seed=7)
     rc.get("/results/killed/")  # queues the aggregation on the web queue
     row = AggregateResult.objects.get(study=study)
     deadline, killed = time.time() + 120, None

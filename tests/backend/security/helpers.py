@@ -7,7 +7,7 @@ from django.apps import apps
 from django.contrib.auth import get_user_model
 
 from backend.raters.models import Task
-from backend.results.demo import build_demo_study
+from backend.results.simulated import build_simulated_study
 from backend.studies.forms import StudyForm
 from backend.studies.models import Study
 
@@ -32,7 +32,7 @@ class Victim:
 
 def make_victim() -> Victim:
     owner, outsider = researcher_user("alice"), researcher_user("bob")
-    study = build_demo_study(owner, slug="alice-private", n_items=4, raters_per_item=2, items_per_rater=2,
+    study = build_simulated_study(owner, slug="alice-private", n_items=4, raters_per_item=2, items_per_rater=2,
                              title=TITLE)
     task = Task.objects.filter(assignment__study=study, purpose=Task.Purpose.RATING).first() or \
         Task.objects.filter(assignment__study=study).first()

@@ -93,7 +93,7 @@ def _study_commands():
 
 def test_every_command_that_takes_a_study_takes_as():
     commands = _study_commands()
-    assert {"export_study", "import_mturk_batch", "expire_tasks", "seed_results_demo"} <= set(commands)
+    assert {"export_study", "import_mturk_batch", "expire_tasks", "seed_simulated_study"} <= set(commands)
     missing = [n for n, (takes, has_as) in commands.items() if takes and not has_as]
     assert not missing, f"commands that take a study but not --as: {missing}"
 
@@ -111,8 +111,8 @@ def test_commands_refuse_other_researchers_studies(tmp_path, victim):
         ("export_study", slug, "--out", str(tmp_path / "x"), "--as", bob),
         ("import_mturk_batch", str(batch), "--study", slug, "--as", bob),
         ("expire_tasks", "--study", slug, "--as", bob),
-        ("seed_results_demo", "--slug", slug, "--as", bob),
-        ("seed_results_demo", "--slug", slug, "--owner", bob),
+        ("seed_simulated_study", "--slug", slug, "--as", bob),
+        ("seed_simulated_study", "--slug", slug, "--owner", bob),
         ("export_study", slug, "--out", str(tmp_path / "x"), "--as", "nobody"),
     ]
     for args in refused:

@@ -1,5 +1,7 @@
-"""A finished study with rankings simulated from a known Plackett–Luce model — for tests, screenshots
-and trying the results page (`manage.py seed_results_demo`)."""
+"""The simulated study: a finished caption-ranking study whose rankings are drawn from a known Plackett–Luce
+model, to try the results page (`manage.py seed_simulated_study`) and for screenshots. It ships in the product
+because that command builds it at run time; the tests build their finished studies with it too (not a copy in
+tests/fixtures), so what they check is what a researcher sees."""
 from __future__ import annotations
 
 from datetime import timedelta
@@ -13,7 +15,7 @@ from backend.studies.models import Candidate, Item, Study, System
 
 from .models import MetricScore
 
-DEMO_SYSTEMS = [
+SIMULATED_SYSTEMS = [
     ("Ground truth", System.Kind.GROUND_TRUTH, 1.0),
     ("TM2T beam 4", System.Kind.BUILTIN, 0.6),
     ("TM2T top-k 3", System.Kind.BUILTIN, 0.2),
@@ -26,14 +28,14 @@ ACTIONS = ["walks forward and waves", "jumps twice", "turns left and sits down",
 
 
 @transaction.atomic
-def build_demo_study(owner, slug="demo-results", n_items=20, raters_per_item=3, items_per_rater=5, seed=7,
-                     theta=None, n_systems=6, excluded=True, attention=True, metrics=True, title=None) -> Study:
+def build_simulated_study(owner, slug="demo-results", n_items=20, raters_per_item=3, items_per_rater=5, seed=7,
+                          theta=None, n_systems=6, excluded=True, attention=True, metrics=True, title=None) -> Study:
     rng = np.random.default_rng(seed)
     items_per_rater = max(1, min(items_per_rater, n_items))
-    specs = DEMO_SYSTEMS[:n_systems]
+    specs = SIMULATED_SYSTEMS[:n_systems]
     theta = np.array([t for _, _, t in specs] if theta is None else theta, dtype=float)
     _remove_previous(slug)
-    study = Study.objects.create(slug=slug, title=title or "Caption ranking demo (simulated)", owner=owner,
+    study = Study.objects.create(slug=slug, title=title or "Caption ranking (simulated)", owner=owner,
                                  kind=Study.Kind.CAPTION_RANKING, status=Study.Status.CLOSED,
                                  candidates_per_item=len(specs), ratings_per_item=raters_per_item,
                                  items_per_assignment=items_per_rater, seed=seed)
@@ -81,7 +83,7 @@ def build_demo_study(owner, slug="demo-results", n_items=20, raters_per_item=3, 
 
 
 def _remove_previous(slug):
-    """A re-run replaces the earlier demo study: its tasks protect its items, so they go first."""
+    """A re-run replaces the earlier simulated study: its tasks protect its items, so they go first."""
     old = Study.objects.filter(slug=slug).first()
     if old is not None:
         with transaction.atomic():

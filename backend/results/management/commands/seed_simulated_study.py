@@ -1,8 +1,8 @@
-"""python manage.py seed_results_demo [--slug demo-results] — a finished study with PL-simulated rankings."""
+"""python manage.py seed_simulated_study [--slug demo-results] — a finished study with PL-simulated rankings."""
 from django.contrib.auth import get_user_model
 from django.core.management.base import BaseCommand, CommandError
 
-from backend.results.demo import build_demo_study
+from backend.results.simulated import build_simulated_study
 from backend.studies import access
 from backend.studies.models import Study
 
@@ -11,11 +11,11 @@ class Command(BaseCommand):
     help = "Create a finished caption-ranking study with simulated rankings, to look at the results page."
 
     def add_arguments(self, parser):
-        parser.add_argument("--slug", default="demo-results")
+        parser.add_argument("--slug", default="demo-results")  # the slug installations already hold: a re-run replaces it
         parser.add_argument("--items", type=int, default=20)
         parser.add_argument("--raters-per-item", type=int, default=3)
         parser.add_argument("--seed", type=int, default=7)
-        parser.add_argument("--owner", help="owner of the demo study (default: the --as user, else 'researcher')")
+        parser.add_argument("--owner", help="owner of the simulated study (default: the --as user, else 'researcher')")
         access.add_as_argument(parser)
 
     def handle(self, *args, **o):
@@ -33,6 +33,6 @@ class Command(BaseCommand):
         if made:
             owner.set_unusable_password()
             owner.save()
-        study = build_demo_study(owner, slug=o["slug"], n_items=o["items"], raters_per_item=o["raters_per_item"],
+        study = build_simulated_study(owner, slug=o["slug"], n_items=o["items"], raters_per_item=o["raters_per_item"],
                                  seed=o["seed"])
         self.stdout.write(self.style.SUCCESS(f"study {study.slug}: /results/{study.slug}/"))
