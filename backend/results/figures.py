@@ -340,7 +340,10 @@ def metric_agreement(payload):
     ax.legend(handles=[Patch(color=ACCENT, label="item level: mean τ over items (line: 95% CI)"),
                        Patch(color="#e0a030", label="system level τ")],
               frameon=False, fontsize=8.5, loc="lower left")
-    _title(fig, f"Human vs metric agreement\nhuman order from {_n_text(payload['n_rankings'])} (mean rank)")
+    s = _protocol_first(payload)
+    source = (f"{_protocol_n(s).split(' · ')[0]} (worth; per item: share won or picked)" if s
+              else f"{_n_text(payload['n_rankings'])} (mean rank)")
+    _title(fig, f"Human vs metric agreement\nhuman order from {source}")
     return fig
 
 

@@ -240,3 +240,22 @@ def test_export_study_writes_the_protocol_files(tmp_path, researcher):
     assert len(lines) == 12 and all(json.loads(x)["derivation"] == "best_of_n" for x in lines)  # best of 2: one pair
     assert json.loads((tmp_path / "protocol_summary.json").read_text())["protocol"] == "best_of_n"
     assert (tmp_path / "answers.csv").read_text().count("\n") == 13
+
+
+@pytest.mark.parametrize("protocol", ["pairwise", "best_of_n"])
+def test_kendall_tau_against_a_metric_for_choice_protocols(rc, researcher, protocol):
+    from backend.results.models import MetricScore
+
+    study = make(researcher, f"met-{protocol}", protocol, shown=3, n_items=10, n_raters=8)
+    # a metric that orders the systems as WORTH does (higher is better), per item and overall
+    for item in study.items.all():
+        for s in systems():
+            MetricScore.objects.create(study=study, metric="good-metric", item=item, system=s, value=WORTH[s.name],
+                                       higher_is_better=True)
+    summary = json.loads(rc.get(f"/results/met-{protocol}/export/protocol_summary.json").content)
+    row = summary["metrics"][0]
+    assert row["metric"] == "good-metric" and row["system_n"] == 4 and row["system_tau"] == pytest.approx(1.0)
+    assert row["item_tau_n"] == 10 and row["item_tau_mean"] > 0.3
+    html = _page(rc, f"met-{protocol}")
+    assert "good-metric" in html
+    assert 'data-figure="metric_agreement"' in html and "share of comparisons won or of showings picked" in html
