@@ -37,11 +37,11 @@ ARGS = ["--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshade
 MEASURE = """async ([seed, samples]) => {
   document.getElementById('seed').value = String(seed);
   document.querySelector(`input[name=samples][value="${samples}"]`).checked = true;
-  const before = (window.__motionPlayers || []).length;
+  const before = (window.motionEvalHooks?.players || []).length;
   const t0 = performance.now();
   document.querySelector('#t2m-form button[type=submit]').click();
   for (;;) {
-    const fresh = (window.__motionPlayers || []).slice(before);
+    const fresh = (window.motionEvalHooks?.players || []).slice(before);
     if (fresh.some((p) => p.state.renders > 0)) {
       const total = performance.now() - t0;
       const done = (part) => performance.getEntriesByType('resource').filter((e) => e.name.includes(part) &&

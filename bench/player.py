@@ -1,21 +1,24 @@
 """Player benchmark in headless Chromium (WebGL on SwiftShader, no GPU), plus the clip-size figures.
 
-    .venv/bin/python bench/player.py [--seconds 6] [--compare-bundle DIR]
+    .venv/bin/python bench/player.py [--seconds 6] [--repeat N] [--baseline-rev REV | --compare-bundle DIR]
 
 Needs the built bundle (npm run build). Prints the achieved display rate (rAF ticks/s) and drawn
 frames/s for 1 player and for a 6-player synchronised grid, as ratios against a blank page's rAF rate
 measured in the same run, whether the clock kept the clip's 20 fps, and the .mclip size against JSON.
 Each figure is printed with the machine's 1-minute load average taken just before it (software WebGL
 competes with every other process for the CPU), and with the CPU time Chromium's processes spent per
-drawn frame, which depends far less on what else the machine runs than the frame rate does. `--compare-bundle DIR` measures another build of
-rater.js (e.g. the previous commit's) in the same run, interleaved, so the two are compared under the
-same load.
+drawn frame, which depends far less on what else the machine runs than the frame rate does.
+`--baseline-rev REV` builds the frontend as it was at a git revision (into a temporary folder, with this
+checkout's node_modules) and measures it in the same run, interleaved, so the two are compared under the
+same load, with the ratios printed; `--compare-bundle DIR` does the same with a build already made.
 """
 import argparse
 import gzip
 import json
 import os
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import psutil
@@ -39,6 +42,16 @@ def sizes() -> dict:
     return {"binary": len(binary), "json": len(as_json), "json_mm": len(as_json_mm),
             "binary_gz": len(gzip.compress(binary)), "json_gz": len(gzip.compress(as_json)),
             "json_mm_gz": len(gzip.compress(as_json_mm))}
+
+
+def build_at(rev: str) -> Path:
+    """The frontend bundle as it was at git revision `rev`, built into a temporary folder."""
+    tmp = Path(tempfile.mkdtemp(prefix="player-baseline-"))
+    archive = subprocess.run(["git", "archive", rev, "frontend"], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
+    (tmp / "frontend" / "node_modules").symlink_to(ROOT / "frontend" / "node_modules")
+    subprocess.run(["npx", "vite", "build", "--logLevel", "error"], cwd=tmp / "frontend", check=True)
+    return tmp / "backend" / "static" / "frontend"  # where its vite.config.js writes, relative to itself
 
 
 def page_html(body: str) -> str:
@@ -77,12 +90,12 @@ def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) 
         load_before = os.getloadavg()[0]
         page.goto(f"{ORIGIN}/page")
         if n_players:
-            page.wait_for_function(f"window.__motionPlayers?.length === {n_players} && "
-                                   "__motionPlayers.every(p => p.state.ready)", timeout=30000)
+            page.wait_for_function(f"window.motionEvalHooks?.players?.length === {n_players} && "
+                                   "motionEvalHooks.players.every(p => p.state.ready)", timeout=30000)
         page.wait_for_timeout(1500)  # shader compile and first frames
         cpu0 = browser_cpu_s()
         result = page.evaluate("""async (seconds) => {
-            const p = window.__motionPlayers?.[0];
+            const p = window.motionEvalHooks?.players?.[0];
             let rafs = 0, t0 = performance.now();
             const pos = () => p ? p.controller.clock.position(performance.now()) : 0;
             const f0 = pos(), r0 = p ? p.state.renders : 0;
@@ -90,7 +103,7 @@ def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) 
             const dt = (performance.now() - t0) / 1000;
             return { raf_per_s: rafs / dt, drawn_per_s: p ? (p.state.renders - r0) / dt : 0,
                      clip_frames_per_s: p ? (pos() - f0) / dt : 0,
-                     spread: p ? Math.max(...__motionPlayers.map(q => q.frame)) - Math.min(...__motionPlayers.map(q => q.frame)) : 0 };
+                     spread: p ? Math.max(...motionEvalHooks.players.map(q => q.frame)) - Math.min(...motionEvalHooks.players.map(q => q.frame)) : 0 };
         }""", seconds)
         cpu = browser_cpu_s() - cpu0
         frames = result["drawn_per_s"] * seconds or result["raf_per_s"] * seconds
@@ -103,6 +116,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--compare-bundle", help="a folder holding another build's rater.js, measured in the same run")
+    ap.add_argument("--baseline-rev", help="build the frontend at this git revision and measure it in the same run")
     ap.add_argument("--repeat", type=int, default=1, help="measure each build this many times")
     args = ap.parse_args()
     s = sizes()
@@ -118,7 +132,9 @@ def main() -> None:
     grid = '<div class="motion-grid" data-sync>' + "".join(
         f'<div class="motion-player" data-label="{k}" data-clip-url="/c.mclip"></div>' for k in range(6)) + "</div>"
     builds = [("this build", BUILD)]
-    if args.compare_bundle:
+    if args.baseline_rev:
+        builds.append((f"baseline (frontend at {args.baseline_rev})", build_at(args.baseline_rev)))
+    elif args.compare_bundle:
         builds.append((f"compared ({args.compare_bundle})", Path(args.compare_bundle)))
     runs = {}
     with sync_playwright() as pw:
@@ -138,6 +154,13 @@ def main() -> None:
                       f"drawn {r['drawn_per_s']:5.1f} frames/s, clock {r['clip_frames_per_s']:5.2f} clip frames/s "
                       f"(target 20), spread {r['spread']} frame(s), CPU {r['cpu_ms_per_frame']:4.1f} ms/frame, "
                       f"load average {r['load']:.1f}")
+    if len(runs) == 2:
+        (_, mine), (label, theirs) = runs.items()
+        for k, name in enumerate(("1 player", "6 synced players")):
+            drawn = sum(r[k]["drawn_per_s"] for r in mine) / sum(r[k]["drawn_per_s"] for r in theirs)
+            cpu = sum(r[k]["cpu_ms_per_frame"] for r in theirs) / sum(r[k]["cpu_ms_per_frame"] for r in mine)
+            print(f" this build / {label}, {name}: drawn frames/s {drawn:.2f}x, CPU per frame {1 / cpu:.2f}x "
+                  f"({cpu:.2f}x less)")
 
 
 if __name__ == "__main__":

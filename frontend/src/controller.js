@@ -4,11 +4,11 @@ import { decodeClip, ClipError } from "./clipformat.js";
 import { Clock, SPEEDS } from "./clock.js";
 import { pageRecorder } from "./events.js";
 import { el } from "./dom.js";
+import { hooks, publishHooks } from "./hooks.js";
 import { Surface } from "./surface.js";
 import { SkeletonView, ViewState, webglAvailable, clipBounds, frameHalfFor, defaultAzimuth, travelsFar } from "./view.js";
 
 const controllers = [];
-const players = []; // window.__motionPlayers: one entry per clip element
 let loopRunning = false;
 
 export function prefersReducedMotion() {
@@ -158,7 +158,7 @@ export class Controller {
     this.clock = null;
     this.slots = playerElements.map((e, i) => new Slot(this, e, e.dataset.label ?? (grid ? String(i) : "main")));
     for (const s of this.slots) {
-      players.push({
+      hooks.players.push({
         element: s.element,
         controller: this,
         get state() { return s.state(); },
@@ -442,6 +442,6 @@ export function mountPlayers(root = document) {
   for (const p of root.querySelectorAll(".motion-player:not(.mp-player)")) {
     if (!p.closest(".motion-grid")) made.push(new Controller(p, [p]));
   }
-  window.__motionPlayers = players;
+  publishHooks(pageRecorder());
   return made;
 }

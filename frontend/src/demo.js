@@ -6,6 +6,8 @@ import { mountPlayers, installPageShortcuts } from "./controller.js";
 import { attachCounter, revealResult } from "./demo_ui.js";
 import { injectStyle, el as h } from "./dom.js";
 
+let demo = { urls: {} }; // the page's settings (#demo-config: the API's URLs), read once at start
+
 function csrf() {
   const m = document.cookie.match(/(?:^|;\s*)csrftoken=([^;]+)/);
   return m ? decodeURIComponent(m[1]) : document.querySelector("input[name=csrfmiddlewaretoken]")?.value || "";
@@ -113,7 +115,7 @@ async function describeInto(target, payload, statusBox) {
   const box = statusBox || target.appendChild(h("div", { class: "demo-status", role: "status" }));
   box.hidden = false;
   box.replaceChildren(h("p", { class: "demo-state", text: "Sending…" }));
-  const { status, data } = await api(window.MotionEvalDemo.urls.describe, payload);
+  const { status, data } = await api(demo.urls.describe, payload);
   if (status >= 400 || status === 0) return showStatus(box, null, data.error);
   const done = await follow(data, (d) => showStatus(box, d));
   if (done.status === "done") {
@@ -257,7 +259,7 @@ function setUpDescribe() {
 async function checkHealth() {
   const banner = document.getElementById("demo-health");
   if (!banner) return;
-  const { status, data } = await api(window.MotionEvalDemo.urls.health);
+  const { status, data } = await api(demo.urls.health);
   if (status !== 200 || !data.workers_up) {
     banner.hidden = false;
     banner.textContent = data.message || data.error || "The model workers cannot be reached right now.";
@@ -274,7 +276,7 @@ async function checkHealth() {
 function start() {
   injectStyle(css);
   const config = document.getElementById("demo-config");
-  window.MotionEvalDemo = { ...(config ? JSON.parse(config.textContent) : { urls: {} }), api, follow, renderResult };
+  demo = config ? JSON.parse(config.textContent) : { urls: {} };
   for (const form of document.querySelectorAll("form[data-generate]")) setUpGenerate(form);
   setUpDescribe();
   const saved = document.getElementById("demo-request");

@@ -83,8 +83,10 @@ export class PlaybackRecorder {
   }
 }
 
-/** One recorder per page, shared by every player and the ranking form. */
+let recorder = null;
+/** One recorder per page, shared by every player and the ranking form (tests read it through
+ * window.motionEvalHooks, hooks.js). */
 export function pageRecorder() {
-  if (!globalThis.__motionEvalRecorder) globalThis.__motionEvalRecorder = new PlaybackRecorder();
-  return globalThis.__motionEvalRecorder;
+  if (!recorder) recorder = new PlaybackRecorder();
+  return recorder;
 }

@@ -16,8 +16,8 @@ from tests.fixtures import accounts
 from tests.fixtures.studies import live_study as make_study
 
 pytestmark = pytest.mark.django_db(transaction=True)
-PLAYERS_SETTLED = ("() => window.__motionPlayers && window.__motionPlayers.length >= 1 && "
-                   "window.__motionPlayers.every(p => p.state.ready || p.state.error || p.state.fallback)")
+PLAYERS_SETTLED = ("() => window.motionEvalHooks?.players && window.motionEvalHooks?.players.length >= 1 && "
+                   "window.motionEvalHooks?.players.every(p => p.state.ready || p.state.error || p.state.fallback)")
 
 SCROLL_WIDTH = "new Promise(r => requestAnimationFrame(() => r(document.documentElement.scrollWidth)))"
 # The innermost elements reaching past the right edge of the viewport, to say what makes a page scroll sideways.

@@ -8,8 +8,8 @@ from backend.raters import clock
 from tests.fixtures.studies import live_study
 
 # A function, not a string: Playwright evaluates a string predicate with eval(), which the policy forbids.
-PLAYERS_READY = ("() => window.__motionPlayers && window.__motionPlayers.length >= 1 && "
-                 "window.__motionPlayers.every(p => p.state.ready)")
+PLAYERS_READY = ("() => window.motionEvalHooks?.players && window.motionEvalHooks?.players.length >= 1 && "
+                 "window.motionEvalHooks?.players.every(p => p.state.ready)")
 
 
 @pytest.fixture
@@ -43,7 +43,7 @@ def test_player_runs_under_the_policy(page, live_server, study):
     assert "script-src 'self' 'nonce-" in response.headers["content-security-policy"]
     page.get_by_role("button", name="I agree, start").click()
     page.wait_for_function(PLAYERS_READY, timeout=30_000)
-    assert page.evaluate("() => window.__motionPlayers[0].state.frame >= 0")
+    assert page.evaluate("() => window.motionEvalHooks?.players[0].state.frame >= 0")
     expect(page.locator("canvas").first).to_be_visible()
     assert violations == []
 

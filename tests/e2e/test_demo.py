@@ -17,8 +17,8 @@ from worker.motion.bvh import bvh_to_joints
 
 pytestmark = [pytest.mark.django_db(transaction=True), pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
-READY = ("(n) => window.__motionPlayers && window.__motionPlayers.length >= n && "
-         "window.__motionPlayers.every(p => p.state.ready || p.state.error || p.state.fallback)")
+READY = ("(n) => window.motionEvalHooks?.players && window.motionEvalHooks?.players.length >= n && "
+         "window.motionEvalHooks?.players.every(p => p.state.ready || p.state.error || p.state.fallback)")
 
 
 @pytest.fixture(scope="module", autouse=True)

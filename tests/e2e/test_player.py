@@ -27,8 +27,8 @@ ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "backend" / "static" / "frontend"
 SCREENSHOTS = ROOT / "artifacts" / "screenshots"  # as tests/e2e/conftest.py's screenshot fixture
 ORIGIN = "http://motioneval.test"
-READY = ("window.__motionPlayers && window.__motionPlayers.length >= {n} && "
-         "window.__motionPlayers.every(p => p.state.ready || p.state.error || p.state.fallback)")
+READY = ("window.motionEvalHooks?.players && window.motionEvalHooks?.players.length >= {n} && "
+         "window.motionEvalHooks?.players.every(p => p.state.ready || p.state.error || p.state.fallback)")
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -92,7 +92,7 @@ def player(url, label=None, video=None, skeleton="humanml3d", fps=20):
 
 
 def states(page):
-    return page.evaluate("window.__motionPlayers.map(p => p.state)")
+    return page.evaluate("window.motionEvalHooks?.players.map(p => p.state)")
 
 
 def canvas_image(page, index=0) -> np.ndarray:
@@ -117,7 +117,7 @@ def test_canvas_draws_the_skeleton_and_moves_at_the_clip_rate(site, screenshot):
     r, g, b = first.reshape(-1, 3).T
     assert ((b > r + 60) & (b > g + 20)).sum() > 30, "no left-side (blue) pixels"
     assert ((r > b + 60) & (r > g + 20)).sum() > 30, "no right-side (red-orange) pixels"
-    clock = "[performance.now(), __motionPlayers[0].controller.clock.position(performance.now()), __motionPlayers[0].frame]"
+    clock = "[performance.now(), motionEvalHooks.players[0].controller.clock.position(performance.now()), motionEvalHooks.players[0].frame]"
     t0, p0, f0 = page.evaluate(clock)
     page.wait_for_timeout(2000)
     t1, p1, f1 = page.evaluate(clock)
@@ -132,15 +132,15 @@ def test_kit_clip_plays_at_12_5_fps_with_its_own_skeleton(site):
     page = site.open(player(site.clip("kit", kit, skeleton="kit", fps=12.5), skeleton="kit", fps=12.5))
     state = states(page)[0]
     assert (state["nFrames"], state["fps"]) == (100, 12.5)
-    t0, p0 = page.evaluate("[performance.now(), __motionPlayers[0].controller.clock.position(performance.now())]")
+    t0, p0 = page.evaluate("[performance.now(), motionEvalHooks.players[0].controller.clock.position(performance.now())]")
     page.wait_for_timeout(1500)
-    t1, p1 = page.evaluate("[performance.now(), __motionPlayers[0].controller.clock.position(performance.now())]")
+    t1, p1 = page.evaluate("[performance.now(), motionEvalHooks.players[0].controller.clock.position(performance.now())]")
     assert abs((p1 - p0) / ((t1 - t0) / 1000) - 12.5) < 0.2
-    assert page.evaluate("__motionPlayers[0].controller.slots[0].view.bones.length") == 20
+    assert page.evaluate("motionEvalHooks.players[0].controller.slots[0].view.bones.length") == 20
     page.locator(".mp-play").click()
     page.locator(".mp-scrub").fill("40")
-    page.wait_for_function("__motionPlayers[0].frame === 40")
-    shown = np.array(page.evaluate("__motionPlayers[0].displayedJoint(15)"))  # right toe
+    page.wait_for_function("motionEvalHooks.players[0].frame === 40")
+    shown = np.array(page.evaluate("motionEvalHooks.players[0].displayedJoint(15)"))  # right toe
     assert np.abs(shown - kit[40, 15]).max() < 0.0011
     assert page.locator(".mp-time").inner_text() == "frame 41 / 100 · 3.20 s"
 
@@ -150,13 +150,13 @@ def test_scrub_to_frame_k_shows_the_pose_of_frame_k(site):
     page.locator(".mp-play").click()  # pause
     for k in (0, 57, 150, 195):
         page.locator(".mp-scrub").fill(str(k))
-        page.wait_for_function(f"__motionPlayers[0].frame === {k}")
-        shown = np.array(page.evaluate("__motionPlayers[0].displayedJoint(0)"))
+        page.wait_for_function(f"motionEvalHooks.players[0].frame === {k}")
+        shown = np.array(page.evaluate("motionEvalHooks.players[0].displayedJoint(0)"))
         assert np.abs(shown - WALK[k, 0]).max() < 0.0011, (k, shown, WALK[k, 0])
         assert page.locator(".mp-time").inner_text() == f"frame {k + 1} / 196 · {k / 20:.2f} s"
     # the pixel under the left wrist (joint 20) of frame 195 is drawn in the left side's blue
     page.wait_for_timeout(200)
-    spot = page.evaluate("__motionPlayers[0].jointOnPage(20)")
+    spot = page.evaluate("motionEvalHooks.players[0].jointOnPage(20)")
     box = page.locator(".mp-view").bounding_box()
     img = canvas_image(page)
     x, y = round(spot["x"] - box["x"]), round(spot["y"] - box["y"])
@@ -170,12 +170,12 @@ def test_keyboard_shortcuts(site):
     page.locator(".motion-player").focus()
     page.keyboard.press(" ")
     assert states(page)[0]["playing"] is False
-    frame = page.evaluate("__motionPlayers[0].controller.clock.frame(performance.now())")  # where it paused
+    frame = page.evaluate("motionEvalHooks.players[0].controller.clock.frame(performance.now())")  # where it paused
     page.keyboard.press("ArrowRight")
     page.keyboard.press("ArrowRight")
-    page.wait_for_function(f"__motionPlayers[0].frame === {(frame + 2) % 196}")
+    page.wait_for_function(f"motionEvalHooks.players[0].frame === {(frame + 2) % 196}")
     page.keyboard.press("ArrowLeft")
-    page.wait_for_function(f"__motionPlayers[0].frame === {(frame + 1) % 196}")
+    page.wait_for_function(f"motionEvalHooks.players[0].frame === {(frame + 1) % 196}")
     page.keyboard.press("3")
     assert states(page)[0]["speed"] == 2
     page.keyboard.press("1")
@@ -201,7 +201,7 @@ def test_keyboard_shortcuts(site):
     page.locator(".motion-player").focus()
     page.keyboard.press("r")
     page.wait_for_timeout(300)
-    assert page.evaluate("__motionPlayers[0].controller.viewState.zoom") == 1
+    assert page.evaluate("motionEvalHooks.players[0].controller.viewState.zoom") == 1
 
 
 def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
@@ -216,7 +216,7 @@ def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
     samples = []
     start = time.time()
     while time.time() - start < 10:
-        samples.append(page.evaluate("__motionPlayers.map(p => p.frame)"))
+        samples.append(page.evaluate("motionEvalHooks.players.map(p => p.frame)"))
         page.wait_for_timeout(400)
     spreads = [max(s) - min(s) for s in samples]
     assert max(spreads) <= 1, spreads
@@ -225,7 +225,7 @@ def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
     # one scrub bar moves all six
     page.locator(".mp-play").click()
     page.locator(".mp-scrub").fill("123")
-    page.wait_for_function("__motionPlayers.every(p => p.frame === 123)")
+    page.wait_for_function("motionEvalHooks.players.every(p => p.frame === 123)")
     # the root trace and follow-root toggles act on all six at once
     before = canvas_image(page, 4)
     page.locator(".mp-trace").click()
@@ -306,7 +306,7 @@ def test_ranking_by_typing_and_submission_carries_the_events(site):
     field.fill("5,4,3,2,1,0")
     assert order(page) == [5, 4, 3, 2, 1, 0]
     assert page.locator("#ranking-errors").is_hidden()
-    page.wait_for_function("__motionEvalRecorder.played().main.completed")
+    page.wait_for_function("motionEvalHooks.recorder.played().main.completed")
     page.get_by_role("button", name="Submit").click()
     page.wait_for_selector("#thanks")
     (posted,) = site.posts
@@ -324,13 +324,13 @@ def test_hidden_page_pauses_so_unseen_frames_do_not_count(site):
     hide = "v => { Object.defineProperty(document, 'hidden', {value: v, configurable: true}); document.dispatchEvent(new Event('visibilitychange')); }"
     page.evaluate(hide, True)
     assert states(page)[0]["playing"] is False
-    position = "__motionPlayers[0].controller.clock.position(performance.now())"
+    position = "motionEvalHooks.players[0].controller.clock.position(performance.now())"
     paused_at = page.evaluate(position)
     page.wait_for_timeout(1500)
     assert page.evaluate(position) == paused_at
     page.evaluate(hide, False)
     assert states(page)[0]["playing"] is True
-    log = json.loads(page.evaluate("JSON.stringify(__motionEvalRecorder)"))["log"]
+    log = json.loads(page.evaluate("JSON.stringify(motionEvalHooks.recorder)"))["log"]
     assert [e[1] for e in log[-2:]] == ["pause", "play"]
 
 
@@ -345,8 +345,8 @@ def test_unfinished_playback_is_refused_by_the_server_rule(site):
     # scrubbing to the end does not count as watching it
     page.locator(".mp-scrub").fill("195")
     page.locator(".mp-play").click()
-    page.wait_for_function("__motionEvalRecorder.played().main.completed")
-    events = json.loads(page.evaluate("JSON.stringify(__motionEvalRecorder)"))
+    page.wait_for_function("motionEvalHooks.recorder.played().main.completed")
+    events = json.loads(page.evaluate("JSON.stringify(motionEvalHooks.recorder)"))
     assert check_full_playback(events, ["main"])
 
 
@@ -388,7 +388,7 @@ def test_reduced_motion_starts_paused_and_resizes_with_the_page(site):
     page.set_viewport_size({"width": 500, "height": 600})
     page.wait_for_function(f"document.querySelector('.mp-surface').width < {width}")
     page.locator(".mp-play").click()
-    page.wait_for_function("__motionPlayers[0].frame > 3")
+    page.wait_for_function("motionEvalHooks.players[0].frame > 3")
 
 
 @pytest.fixture(scope="module")
@@ -416,7 +416,7 @@ def test_without_webgl_the_player_shows_the_video_and_says_so(browser_type, brow
         assert page.locator(".mp-view").count() == 0
         assert all(s["fallback"] for s in states(page))
         page.wait_for_function("document.querySelector('video.mp-video').currentTime > 0.3", timeout=15000)
-        page.wait_for_function("__motionEvalRecorder.played().main?.completed", timeout=15000)
+        page.wait_for_function("motionEvalHooks.recorder.played().main?.completed", timeout=15000)
         SCREENSHOTS.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(SCREENSHOTS / "player_no_webgl.png"))
     finally:
@@ -452,7 +452,7 @@ def test_django_clip_page_plays_the_served_clip(live_server, django_clip, page, 
     assert resp.url == f"{live_server.url}/clips/{django_clip.uid}.mclip"
     page.locator(".mp-play").click()
     page.locator(".mp-scrub").fill("100")
-    page.wait_for_function("__motionPlayers[0].frame === 100")
-    shown = np.array(page.evaluate("__motionPlayers[0].displayedJoint(0)"))
+    page.wait_for_function("motionEvalHooks.players[0].frame === 100")
+    shown = np.array(page.evaluate("motionEvalHooks.players[0].displayedJoint(0)"))
     assert np.abs(shown - WALK[100, 0]).max() < 0.0011
     screenshot("player_django_page", full_page=True)

@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCS_IMG = ROOT / "docs" / "img"
 BUNDLE = ROOT / "backend" / "static" / "frontend" / "rater.js"
 UPDATE_DOCS = os.environ.get("MOTIONEVAL_UPDATE_DOCS_IMG") == "1"  # refreshes docs/img/rater_task.png
-PLAYERS_SETTLED = ("window.__motionPlayers && window.__motionPlayers.length >= 1 && "
-                   "window.__motionPlayers.every(p => p.state.ready || p.state.error || p.state.fallback)")
+PLAYERS_SETTLED = ("window.motionEvalHooks?.players && window.motionEvalHooks?.players.length >= 1 && "
+                   "window.motionEvalHooks?.players.every(p => p.state.ready || p.state.error || p.state.fallback)")
 
 
 @pytest.fixture

@@ -23,8 +23,8 @@ DOCS_IMG = ROOT / "docs" / "img"
 SCREENSHOTS = ROOT / "artifacts" / "screenshots"  # as tests/e2e/conftest.py's screenshot fixture
 UPDATE_DOCS = os.environ.get("MOTIONEVAL_UPDATE_DOCS_IMG") == "1"
 # Predicates are functions, not expression strings: the page's Content-Security-Policy forbids eval.
-SETTLED = ("() => window.__motionPlayers && window.__motionPlayers.length >= {n} && "
-           "window.__motionPlayers.every(p => p.state.ready || p.state.error || p.state.fallback)")
+SETTLED = ("() => window.motionEvalHooks?.players && window.motionEvalHooks?.players.length >= {n} && "
+           "window.motionEvalHooks?.players.every(p => p.state.ready || p.state.error || p.state.fallback)")
 pytestmark = pytest.mark.django_db(transaction=True)
 
 
@@ -300,7 +300,7 @@ def test_a_refused_ranking_keeps_the_player_and_the_place(page, live_server, med
     start(page, live_server.url, "cap")
     page.wait_for_function(SETTLED.format(n=1), timeout=30_000)
     page.evaluate("window.__samePage = true")
-    page.wait_for_function("() => window.__motionPlayers[0].frame > 5", timeout=15_000)
+    page.wait_for_function("() => window.motionEvalHooks?.players[0].frame > 5", timeout=15_000)
     page.fill("#ranking", "2,1,3,3")
     with page.expect_response(lambda r: r.request.method == "POST") as posted:
         page.get_by_role("button", name="Submit").click()
@@ -309,7 +309,7 @@ def test_a_refused_ranking_keeps_the_player_and_the_place(page, live_server, med
     expect(errors).to_contain_text("Your answer was not saved")
     expect(errors).to_contain_text("3 is listed twice.")
     assert page.evaluate("window.__samePage") is True  # no reload: the animation plays on
-    assert page.evaluate("window.__motionPlayers[0].playing")
+    assert page.evaluate("window.motionEvalHooks?.players[0].playing")
     expect(page.locator("h1")).to_be_in_viewport()  # the task heading stays where it was
     assert page.evaluate("document.activeElement.id") == "ranking"
     assert page.get_attribute("#ranking", "aria-invalid") == "true"
