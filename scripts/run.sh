@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 export REDIS_URL=${REDIS_URL:-$(scripts/redis.sh)}
 export CELERY_RESULT_BACKEND=${CELERY_RESULT_BACKEND:-$REDIS_URL}
-.venv/bin/python manage.py seed_demo
+.venv/bin/python manage.py seed_example_study
 .venv/bin/python manage.py prepare_demo
 logs=${MOTIONEVAL_LOG_DIR:-var/log}
 mkdir -p "$logs"

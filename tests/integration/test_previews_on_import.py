@@ -47,7 +47,7 @@ def unconsumed_redis(on_redis):
 
 def test_seeding_queues_one_render_per_motion(unconsumed_redis, settings, tmp_path):
     settings.MEDIA_ROOT = tmp_path / "media"
-    call_command("seed_demo")
+    call_command("seed_example_study")
     study = Study.objects.get(slug="demo-captions")
     clips = list(previews.study_clips(study))
     assert clips, "the demo study shows motions"
@@ -59,7 +59,7 @@ def test_seeding_queues_one_render_per_motion(unconsumed_redis, settings, tmp_pa
     assert len({c.preview_task_id for c in clips}) == len(motions)
     html = player_markup.motion_player(clips[0])
     assert "being made" in html and "data-fallback-video" not in html
-    call_command("seed_demo")  # idempotent: nothing queued twice
+    call_command("seed_example_study")  # idempotent: nothing queued twice
     assert redis.Redis.from_url(unconsumed_redis).llen(RENDER_QUEUE) == len(motions)
 
 

@@ -20,11 +20,12 @@ from backend.studies.models import Study
 from backend.studies.ordering import natural_key
 
 EXAMPLE_CAPTIONS = Path(settings.ROOT) / "examples" / "demo_captions.csv"
-DEMO_SLUG = "demo-captions"
+EXAMPLE_SLUG = "demo-captions"  # the slug (and rater link) installations already hold
 
 
-def demo_password() -> str:
-    """One password per installation, kept under var/ so the README's instructions stay true."""
+def researcher_password() -> str:
+    """One password per installation, kept under var/ (in the file named demo_password, which installations
+    already have) so the README's instructions stay true."""
     path = Path(settings.VAR) / "demo_password"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,16 +57,16 @@ class Command(BaseCommand):
 
     def handle(self, *args, **options):
         User = get_user_model()
-        password = demo_password()
+        password = researcher_password()
         user, created = User.objects.get_or_create(username="researcher", defaults={"is_staff": True, "is_superuser": True})
         if created:
             user.set_password(password)
             user.save()
-        if not Study.objects.filter(slug=DEMO_SLUG).exists():
+        if not Study.objects.filter(slug=EXAMPLE_SLUG).exists():
             self.seed_study(user)
         self.stdout.write(
             f"Researcher login: researcher / {password if created or user.check_password(password) else '(changed)'}  "
-            f"-> /studies/   Rater link: /r/{DEMO_SLUG}/"
+            f"-> /studies/   Rater link: /r/{EXAMPLE_SLUG}/"
         )
 
     @transaction.atomic
@@ -73,7 +74,7 @@ class Command(BaseCommand):
         rows = example_rows()
         item_ids = sorted({r["item_id"] for r in rows}, key=natural_key)  # synth_2 before synth_10
         study = Study.objects.create(
-            slug=DEMO_SLUG,
+            slug=EXAMPLE_SLUG,
             title="Which description fits the motion? (example study)",
             kind=Study.Kind.CAPTION_RANKING,
             owner=owner,
