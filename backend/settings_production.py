@@ -38,3 +38,12 @@ SECURE_CONTENT_TYPE_NOSNIFF = True
 SECURE_REFERRER_POLICY = "same-origin"
 if HTTPS and not CSRF_TRUSTED_ORIGINS:
     CSRF_TRUSTED_ORIGINS = [f"https://{h}" for h in ALLOWED_HOSTS if h not in {"*"} and not h.startswith(".")]
+
+# Sessions: read from the site's Redis (one GET) and written through to the database, instead of one query per
+# request (backend/sessions.py). The rate-limit counters stay in the per-process cache unless CACHE_URL names one.
+if _env_bool("SESSIONS_IN_REDIS", True):
+    CACHES = {**CACHES, "sessions": {"BACKEND": "django.core.cache.backends.redis.RedisCache", "LOCATION": REDIS_URL,
+                                     "KEY_PREFIX": "sessions",
+                                     "OPTIONS": {"socket_timeout": 0.5, "socket_connect_timeout": 0.5}}}
+    SESSION_ENGINE = "backend.sessions"
+    SESSION_CACHE_ALIAS = "sessions"
