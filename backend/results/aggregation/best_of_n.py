@@ -168,7 +168,7 @@ def point_and_statistic(data: BestOfNData, f: ChoiceFit | None):
         for s in off:
             if s != c:
                 wins_rows[r, lookup[int(c)], lookup[int(s)]] = weight[r]
-    wins_rows = wins_rows.reshape(len(task), -1)   # each choice row's weighted "picked over" pairs
+    wins_rows = wins_rows.reshape(len(task), len(systems) ** 2)   # each choice row's weighted "picked over" pairs
 
     def stat(w: np.ndarray) -> dict:
         B = w.shape[0]

@@ -259,3 +259,26 @@ def test_kendall_tau_against_a_metric_for_choice_protocols(rc, researcher, proto
     html = _page(rc, f"met-{protocol}")
     assert "good-metric" in html
     assert 'data-figure="metric_agreement"' in html and "share of comparisons won or of showings picked" in html
+
+
+@pytest.mark.parametrize("protocol, criteria", [("pairwise", ()), ("best_of_n", ()), ("pairwise", ("a", "b")),
+                                                ("ranking", ("a", "b"))])
+def test_a_study_without_answers_says_so(rc, researcher, protocol, criteria):
+    make(researcher, "empty", protocol, n_items=2, n_raters=0, criteria=criteria)
+    html = _page(rc, "empty")
+    assert "<strong>0</strong> accepted" in html
+    if protocol != "ranking":
+        assert 'data-message="protocol_not_fitted"' in html and "NaN" not in html
+    assert _prefs(rc, "empty") == []
+    assert rc.get("/results/empty/export/protocol_summary.json").status_code == 200
+
+
+def test_only_ties_and_both_bad_cannot_order_the_systems(rc, researcher):
+    study = make(researcher, "ties", "pairwise", n_items=3, n_raters=4)
+    for t in Task.objects.filter(assignment__study=study):
+        t.answer = {"overall": {"verdict": "same" if t.id % 2 else "all_bad", "pick": None}}
+        t.save()
+    html = _page(rc, "ties")
+    assert 'data-message="protocol_not_fitted"' in html and 'data-figure="protocol_worth"' not in html
+    labels = {p["label"] for p in _prefs(rc, "ties")}
+    assert labels == {"tie", "both_bad"}

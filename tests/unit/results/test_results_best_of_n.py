@@ -80,3 +80,9 @@ def test_bad_input_is_refused():
         _data([([[0], [1]], "all_good", 1)], 2)
     with pytest.raises(ValueError, match="distinct systems"):
         _data([([[0], [0]], "pick", 0)], 2)
+
+
+def test_no_picks_is_no_fit_but_still_shares():
+    assert bn.summarise(_data([], 3), n_boot=10)["fitted"] is False
+    s = bn.summarise(_data([([[0], [1]], "all_bad", -1)] * 3, 2), n_boot=10)
+    assert s["fitted"] is False and s["systems"][0]["all_bad_share"] == 1.0
