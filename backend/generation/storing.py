@@ -27,7 +27,7 @@ def _label(job: GenerationJob, items: dict, rid: str) -> str:
     return item.external_id if item else f"input {rid}"
 
 
-def _request_output(job: GenerationJob, result: dict, out: _Stored) -> dict:
+def _request_output(job: GenerationJob, result: dict, stored: _Stored) -> dict:
     """A study-less job's result as its page reads it: every motion (``{"joints": <wire array>, …}`` in
     ``demo.generate``'s texts) written as a clip, its uid in place of the array; a motion that is not a plausible
     clip becomes that text's error."""
@@ -41,7 +41,7 @@ def _request_output(job: GenerationJob, result: dict, out: _Stored) -> dict:
             except (WireError, MotionFormatError, KeyError, TypeError) as exc:
                 entry["error"] = entry.get("error") or f"the model's motion could not be used: {exc}"
                 continue
-            clip = out.clip(joints, source=f"demo ({job.checkpoint}): {str(entry.get('text', ''))[:200]}")
+            clip = stored.clip(joints, source=f"demo ({job.checkpoint}): {str(entry.get('text', ''))[:200]}")
             kept.append({**{k: v for k, v in m.items() if k != "joints"}, "clip": str(clip.uid)})
         entry["motions"] = kept
     return out
