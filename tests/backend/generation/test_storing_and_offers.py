@@ -4,7 +4,7 @@ import pytest
 
 from backend.generation import jobs, storing, systems
 from backend.generation.models import GenerationBatch, GenerationJob
-from backend.studies.models import Candidate, Item, Study, System
+from backend.studies.models import Candidate, Item, MotionClip, Study, System
 from tests.fixtures import accounts
 from tests.fixtures.clips import clip_joints
 from worker.motion.wire import encode_joints
@@ -108,3 +108,20 @@ def test_job_endpoint_is_for_researchers_unless_the_job_has_no_study(owner, clie
     client.force_login(owner)
     body = client.get(f"/generation/jobs/{job.uid}.json").json()
     assert body["study"] == "m" and body["total"] == 1 and body["state"] == "queued"
+
+
+def test_a_visitor_result_is_stored_whole_with_its_motions_as_clips():
+    """A study-less job (the visitor demo's): each plausible motion becomes a clip named in the output in place
+    of its array; an implausible one becomes its text's error, and the other texts are kept."""
+    job = GenerationJob.objects.create(task_name="demo.generate", checkpoint="demo/t2m", total=1)
+    batch = GenerationBatch.objects.create(job=job, index=0, request_ids=["0"])
+    result = {"texts": [{"text": "a person walks", "motions": [{"joints": encode_joints(clip_joints(0)), "n_tokens": 3}]},
+                        {"text": "a person flies", "motions": [{"joints": encode_joints(clip_joints(1) * 9)}]}],
+              "model_seconds": 0.5}
+    stored = storing.store(batch.pk, result)
+    assert stored["stored"] == 1 and stored["errors"] == 0 and len(stored["clips"]) == 1
+    job.refresh_from_db()
+    walks, flies = job.outputs[0]["texts"]
+    clip = MotionClip.objects.get(pk=stored["clips"][0])
+    assert walks["motions"] == [{"n_tokens": 3, "clip": str(clip.uid)}] and clip.source.startswith("demo (demo/t2m)")
+    assert flies["motions"] == [] and "could not be used" in flies["error"]
