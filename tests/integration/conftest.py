@@ -2,8 +2,19 @@
 `models` queue (see tests/fixtures/services.py), and the PostgreSQL check of the tests that run tests/fixtures/stack.py's
 Stack."""
 import pytest
+from django.db import connection
 
-from tests.fixtures.services import MODEL_QUEUES, point_app_at, start_redis, start_worker, stop
+from tests.fixtures import accounts
+from tests.fixtures.services import (
+    MODEL_QUEUES,
+    database_url,
+    point_app_at,
+    start_models_worker,
+    start_redis,
+    start_web_worker,
+    start_worker,
+    stop,
+)
 
 
 @pytest.fixture(scope="session")
@@ -46,3 +57,29 @@ def postgres_server():
         psycopg.connect(PG_ADMIN, connect_timeout=2).close()
     except psycopg.OperationalError:
         pytest.skip(f"PostgreSQL not reachable at {PG_ADMIN}")
+
+
+def _default_checkpoints():
+    from worker.tm2t import registry
+
+    found = registry.discover()
+    return [n for n in (registry.default_name("motion2text"), registry.default_name("text2motion")) if n in found]
+
+
+@pytest.fixture
+def starter_service(tmp_path, settings, monkeypatch, django_user_model, client):
+    """The real generation service on the registry's default checkpoints (the shipped starter models): a private
+    Redis, a model worker and a web worker on the test database; yields the researcher, logged in on ``client``."""
+    monkeypatch.delenv("MOTIONEVAL_CHECKPOINTS", raising=False)
+    if len(_default_checkpoints()) < 2:
+        pytest.skip("the registry's default (starter) checkpoints are not installed in this checkout")
+    settings.MEDIA_ROOT = tmp_path / "media"
+    rproc, url = start_redis(tmp_path)
+    models = start_models_worker(url, None, tmp_path / "media", tmp_path / "models.log")
+    web = start_web_worker(url, database_url(connection), tmp_path / "media", tmp_path / "web.log")
+    user = accounts.researcher("ada")
+    client.force_login(user)
+    yield user
+    stop(web)
+    stop(models)
+    stop(rproc, timeout=10)
