@@ -14,6 +14,7 @@ from backend.raters import clock
 from backend.raters.models import Task
 from backend.studies.models import Study
 from tests.backend.studies.motion_files import fk_joints, npy_bytes, zip_bytes
+from tests.e2e.a11y import axe_violations, vnu_errors
 from tests.e2e.conftest import SCREENSHOTS
 from tests.fixtures import accounts
 
@@ -135,6 +136,9 @@ def test_pairwise_caption_study_on_desktop_and_phone(page, phone, live_server, m
     rater.keyboard.press("b")
     expect(rater.get_by_role("radio").nth(1)).to_be_checked()
     shot(rater, "protocol_pairwise_desktop")
+    # Accessible (axe) and valid HTML (vnu), as every rater page.
+    violations = axe_violations(rater, "pairwise_task")
+    served = {"pairwise_task": rater.evaluate("fetch(location.href).then(r => r.text())")}
     first = current_task(rater)
     submit(rater)
     expect(rater.get_by_text("Task 2 of 2")).to_be_visible()
@@ -147,6 +151,7 @@ def test_pairwise_caption_study_on_desktop_and_phone(page, phone, live_server, m
     second.refresh_from_db()
     assert second.answer == {"overall": {"verdict": "all_bad", "pick": None}}
     desk.close()
+    assert violations == [] and vnu_errors(served, media) == []
 
     # A phone: nothing sideways, a swipe over a choice scrolls and chooses nothing, a tap chooses.
     start(phone, base, study)
@@ -215,6 +220,8 @@ def test_best_of_three_motion_study_with_two_questions(page, phone, live_server,
     expect(rater.locator("fieldset[data-question=natural] input").first).to_be_focused()
     rater.locator("fieldset[data-question=natural]").get_by_role("radio", name="All good").check()
     shot(rater, "protocol_best_of_3_desktop")
+    assert axe_violations(rater, "best_of_3_task") == []
+    assert vnu_errors({"best_of_3_task": rater.evaluate("fetch(location.href).then(r => r.text())")}, media) == []
     task = current_task(rater)
     submit(rater)
     expect(rater.get_by_text("Task 2 of 2")).to_be_visible()
