@@ -5,9 +5,8 @@ import pytest
 from backend.generation import jobs, storing
 from backend.generation.models import GenerationBatch
 from backend.results import exports
-from backend.studies.models import Candidate, Item, MotionClip, Study, System
-from tests.fixtures import accounts
-from tests.fixtures.clips import clip_joints
+from backend.studies.models import Candidate, Study, System
+from tests.fixtures import accounts, studies
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
@@ -22,15 +21,9 @@ def owner(django_user_model):
     return accounts.researcher("ada")
 
 
-def caption_study(owner, n=2, **kw):
-    study = Study.objects.create(owner=owner, slug="c", title="C", kind=Study.Kind.CAPTION_RANKING,
-                                 candidates_per_item=2, **kw)
-    items = []
-    for i in range(n):
-        clip = MotionClip.from_joints(clip_joints(i), source=f"clip {i}")
-        clip.save()
-        items.append(Item.objects.create(study=study, external_id=f"m{i}", motion=clip))
-    return study, items
+def caption_study(owner, n=2, **fields):
+    study = studies.caption_study(owner, n=n, slug="c", ground_truth=False, **fields)
+    return study, list(study.items.order_by("pk"))
 
 
 def _start(monkeypatch, study):

@@ -4,8 +4,8 @@ import pytest
 
 from backend.generation import jobs, storing, systems
 from backend.generation.models import GenerationBatch, GenerationJob
-from backend.studies.models import Candidate, Item, MotionClip, Study, System
-from tests.fixtures import accounts
+from backend.studies.models import Candidate, MotionClip, Study, System
+from tests.fixtures import accounts, studies
 from tests.fixtures.clips import clip_joints
 from worker.motion.wire import encode_joints
 
@@ -31,9 +31,8 @@ def owner(django_user_model):
 
 
 def motion_study(owner, n=3):
-    study = Study.objects.create(owner=owner, slug="m", title="M", kind=Study.Kind.MOTION_RANKING,
-                                 candidates_per_item=2, status=Study.Status.GENERATING)
-    return study, [Item.objects.create(study=study, external_id=f"d{i}", text="a person walks") for i in range(n)]
+    study = studies.motion_study(owner, ["a person walks"] * n, slug="m", status=Study.Status.GENERATING)
+    return study, list(study.items.order_by("pk"))
 
 
 def test_offers_follow_the_study_direction_and_name_default_checkpoints_plainly(owner):
