@@ -154,6 +154,8 @@ def test_rules_and_preview_follow_the_protocol(rc):
     page = Client().get(f"/r/{study.slug}/").content.decode()
     assert "two descriptions, A and B" in page and "Each task asks 2 questions" in page
     assert "about the same, fails the check" in page
+    assert "choose the one that describes the motion best, or say that they are about the same or both bad" in page
+    assert "Your answers, the time you take" in page
     preview = rc.get(f"/r/{study.slug}/preview/0/")
     assert preview.status_code == 200 and 'name="choice-natural"' in preview.content.decode()
     response = rc.post(f"/r/{study.slug}/preview/0/", {"choice-matches-text": "1", "choice-natural": "all_bad"},
