@@ -179,26 +179,60 @@ def subsequent_mask(seq: torch.Tensor) -> torch.Tensor:
 @dataclass
 class KVCache:
     """Decoder state for one-token steps. ``mem`` holds, per layer, the encoder memory projected to enc-attn
-    keys/values (B_mem, H, S, d_k) once; ``slf`` the self-attention keys/values of the tokens fed so far
-    (B_mem·group, H, t, d_k). ``group`` decoder rows (beams) share one memory row."""
+    keys/values (B_mem, H, S, d_k) once; ``slf`` the self-attention keys/values of the tokens fed so far, in
+    buffers (B_mem·group, H, capacity, d_k) whose first ``length`` positions are filled, so a step writes one
+    position instead of concatenating the whole cache again. ``group`` decoder rows (beams) share one memory
+    row. ``spare`` holds a second set of buffers: ``select`` gathers the kept rows into them and hands both sets
+    on to the state it returns (no new allocation per step), so a state must not be stepped once selected from."""
     mem: list[tuple[torch.Tensor, torch.Tensor]]
     src_mask: torch.Tensor  # (B_mem, 1, 1, S)
     group: int = 1
-    slf: list[tuple[torch.Tensor, torch.Tensor]] = field(default_factory=list)
+    slf: list[tuple[torch.Tensor, torch.Tensor]] | None = field(default_factory=list)
     length: int = 0
+    spare: list[tuple[torch.Tensor, torch.Tensor]] = field(default_factory=list)
+
+    def reserve(self, rows: int, n_head: int, d_k: int, like: torch.Tensor) -> None:
+        """Make room for one more position in every layer's buffers (doubling the capacity when full)."""
+        if self.slf is None:
+            raise RuntimeError("this decoding state was handed on by select(); step the state select() returned")
+        if not self.slf:
+            self.slf = [(like.new_empty(rows, n_head, 32, d_k), like.new_empty(rows, n_head, 32, d_k))
+                        for _ in self.mem]
+            self.spare = []
+        elif self.length == self.slf[0][0].shape[2]:
+            self.slf = [(_grown(k, self.length), _grown(v, self.length)) for k, v in self.slf]
+            self.spare = []
 
     def select(self, rows: torch.Tensor, memory_rows: torch.Tensor | None = None, group: int | None = None):
         """Keep/reorder decoder ``rows``. With one decoder row per memory row the memory rows follow; otherwise
         ``memory_rows`` says which memory rows stay (beam search drops finished clips) and ``group`` sets the
         new decoder rows per memory row (beam search widens 1 → beam after its first step)."""
+        if self.slf is None:
+            raise RuntimeError("this decoding state was already handed on by select()")
         mem, mask = self.mem, self.src_mask
         if memory_rows is None and self.group == 1 and group in (None, 1):
             memory_rows = rows
         if memory_rows is not None:
             mem = [(k.index_select(0, memory_rows), v.index_select(0, memory_rows)) for k, v in mem]
             mask = mask.index_select(0, memory_rows)
-        slf = [(k.index_select(0, rows), v.index_select(0, rows)) for k, v in self.slf]
-        return KVCache(mem, mask, self.group if group is None else group, slf, self.length)
+        slf, spare, t = [], [], self.length
+        for i, (k, v) in enumerate(self.slf):
+            if self.spare and self.spare[i][0].shape[0] >= len(rows):
+                dk, dv = (b[: len(rows)] for b in self.spare[i])
+            else:
+                dk, dv = k.new_empty((len(rows), *k.shape[1:])), v.new_empty((len(rows), *v.shape[1:]))
+            torch.index_select(k[:, :, :t], 0, rows, out=dk[:, :, :t])
+            torch.index_select(v[:, :, :t], 0, rows, out=dv[:, :, :t])
+            slf.append((dk, dv))
+            spare.append((k, v))
+        self.slf = None  # its buffers now belong to the new state
+        return KVCache(mem, mask, self.group if group is None else group, slf, t, spare)
+
+
+def _grown(buf: torch.Tensor, filled: int) -> torch.Tensor:
+    out = buf.new_empty(buf.shape[0], buf.shape[1], 2 * buf.shape[2], buf.shape[3])
+    out[:, :, :filled] = buf[:, :, :filled]
+    return out
 
 
 @dataclass
@@ -255,19 +289,19 @@ class Decoder(nn.Module):
         """Feed one token per row (B,) at position state.length; updates the state; returns (B, d)."""
         if isinstance(state, PrefixState):
             return self._step_uncached(tokens, state)
-        cache = state
-        x = self.embed(tokens[:, None], cache.length)
-        new_slf = []
+        cache, t = state, state.length
+        x = self.embed(tokens[:, None], t)
+        first = self.layer_stack[0].slf_attn
+        cache.reserve(x.shape[0], first.n_head, first.d_k, x)
         for i, layer in enumerate(self.layer_stack):
-            k, v = layer.slf_attn.project_kv(x)
-            if cache.slf:
-                k, v = torch.cat([cache.slf[i][0], k], 2), torch.cat([cache.slf[i][1], v], 2)
-            new_slf.append((k, v))
-            x = layer.slf_attn.attend(x, k, v, None)  # every cached position is a real earlier token
+            kbuf, vbuf = cache.slf[i]
+            kbuf[:, :, t: t + 1], vbuf[:, :, t: t + 1] = layer.slf_attn.project_kv(x)
+            # every cached position is a real earlier token: no mask
+            x = layer.slf_attn.attend(x, kbuf[:, :, : t + 1], vbuf[:, :, : t + 1], None)
             mk, mv = cache.mem[i]
             x = layer.enc_attn.attend(x, mk, mv, cache.src_mask, cache.group)
             x = layer.pos_ffn(x)
-        cache.slf, cache.length = new_slf, cache.length + 1
+        cache.length = t + 1
         return x[:, 0]
 
     def _step_uncached(self, tokens: torch.Tensor, state: PrefixState) -> torch.Tensor:
@@ -323,9 +357,17 @@ class MotionToText(nn.Module):
         return self.trg_word_prj(self.decoder(trg, trg_mask, self.encoder(src, src_mask), src_mask))
 
     # one-token decoding (decoding.py drives these)
-    def start(self, src: torch.Tensor, cached: bool = True) -> KVCache | PrefixState:
+    def start(self, src: torch.Tensor, cached: bool = True, encode_batch: int = 64) -> KVCache | PrefixState:
+        """Decoding state for motion ids src (B, S). The encoder runs ``encode_batch`` rows at a time, each
+        group cut to its own longest row: a big decoding batch of length-sorted clips then costs little more
+        encoder work than small batches would (the memory past a row's end is masked, so it stays zero)."""
         src_mask = pad_mask(src, self.cfg.src_pad)
-        return self.decoder.start(self.encoder(src, src_mask), src_mask, cached)
+        ends = (src_mask[:, 0] * torch.arange(1, src.shape[1] + 1, device=src.device)).amax(-1)  # last real + 1
+        memory = torch.zeros(*src.shape, self.cfg.d_model, device=src.device)
+        for i in range(0, len(src), encode_batch):
+            rows, width = slice(i, i + encode_batch), int(ends[i: i + encode_batch].max())
+            memory[rows, :width] = self.encoder(src[rows, :width], src_mask[rows, :, :width])
+        return self.decoder.start(memory, src_mask, cached)
 
     def step(self, tokens: torch.Tensor, state: KVCache | PrefixState) -> torch.Tensor:
         """Logits (B, trg_vocab) of the next word after feeding ``tokens`` (B,)."""
