@@ -266,11 +266,11 @@ def choice_questions(study: Study, candidates, values: dict) -> list[dict]:
 def task(request, slug, task_id):
     if request.method not in {"GET", "POST"}:
         return HttpResponseNotAllowed(["GET", "POST"])
-    study = _study(slug)
-    if study is None:
-        return _no_study(request)
-    task = _my_task(request, study, task_id)
+    task = _my_task(request, slug, task_id)
     if task is None:
+        study = _study(slug)
+        if study is None:
+            return _no_study(request)
         if not Task.objects.filter(pk=task_id, assignment__study=study).exists():
             return _problem(request, 404, "No such task",
                             f"There is no task {task_id} in this study; nothing was stored. Use the study link to continue.",
@@ -279,6 +279,7 @@ def task(request, slug, task_id):
                         "This task belongs to another rater, so it cannot be shown or answered here; nothing was stored. "
                         "Use the study link to continue with your own tasks.", study)
     mine = task.assignment
+    study = mine.study
     if task.status != Task.Status.PENDING or mine.status != Assignment.Status.ACTIVE:
         expired = task.status == Task.Status.ABANDONED and mine.status == Assignment.Status.ACTIVE
         message = "That task had expired and went to another rater; here is a new one." if expired else ""
@@ -305,16 +306,19 @@ def task(request, slug, task_id):
     return _task_page(request, study, task, progress=assignments.progress(task))
 
 
-def _my_task(request, study: Study, task_id: int) -> Task | None:
-    """The task, with its assignment and rater, when it belongs to this browser's rater (one query)."""
-    ident = providers.stored_identity(request, study)
-    if ident is None:
+def _my_task(request, slug: str, task_id: int) -> Task | None:
+    """The task, with its assignment, rater and study, when it belongs to this browser's rater: one query, the
+    study's lookup included (and its expiry run, as _study does)."""
+    task = (Task.objects.select_related("assignment__study", "assignment__rater", "item__motion")
+            .filter(pk=task_id, assignment__study__slug=slug).first())
+    if task is None:
         return None
-    task = (Task.objects.select_related("assignment__rater", "item__motion")
-            .filter(pk=task_id, assignment__study=study, assignment__rater__provider=ident.provider,
-                    assignment__rater__external_id=ident.external_id).first())
-    if task is not None:
-        task.assignment.study = study  # the request's study, not fetched again
+    ident = providers.stored_identity(request, task.assignment.study)
+    rater = task.assignment.rater
+    if ident is None or (rater.provider, rater.external_id) != (ident.provider, ident.external_id):
+        return None
+    if pool.expire_due(task.assignment.study):  # it may just have expired this task
+        task.refresh_from_db(fields=["status"])
     return task
 
 

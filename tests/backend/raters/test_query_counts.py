@@ -17,10 +17,10 @@ from .helpers import gt_first, join
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
-TASK_PAGE = 6  # study, session, the rater's task with assignment and rater, first served, progress, candidates
+TASK_PAGE = 5  # session, the rater's task with its assignment, rater and study, first served, progress, candidates
 NEXT_PENDING = 7  # study, session, assignment, its lock (savepoint, SELECT … FOR UPDATE, release), the pending task
 NEXT_NEW = 16  # … plus choosing and claiming an item and inserting the task (backend/raters/pool.py)
-SUBMIT = 17  # study, session, task, the UPDATE, then the next task as /next/ would choose it
+SUBMIT = 16  # session, task (with its study), the UPDATE, then the next task as /next/ would choose it
 
 
 def _task_id(url: str) -> int:
