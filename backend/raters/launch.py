@@ -10,9 +10,9 @@ from django.db import transaction
 
 from backend.raters import attention
 from backend.raters.pool import MAX_CHECK_RATE, check_items, gold_items, regular_items
-from backend.studies import duplicates, previews, status
+from backend.studies import duplicates, previews, protocols, status
 from backend.studies.models import Candidate, Study
-from backend.studies.publishing import structure_problems
+from backend.studies.publishing import protocol_summary, structure_problems
 
 # The planning estimate of a task's time (docs/platform.md, "Publish"): the rater plays the clip(s) once and spends
 # this long per candidate reading or watching it and placing it; never less than the study's minimum seconds.
@@ -115,6 +115,7 @@ class LaunchSummary:
     merged: list = field(default_factory=list)       # duplicates.ItemDuplicates shown once
     shown_twice: list = field(default_factory=list)  # identical candidates kept apart (or not merged yet)
     problems: list = field(default_factory=list)     # what refuses Publish now
+    protocol: str = ""         # the protocol in words (publishing.protocol_summary): confirmed with the rest
 
     @property
     def fingerprint(self) -> str:
@@ -151,7 +152,9 @@ def _seconds_per_task(study: Study, items) -> float:
             play = item.motion.duration_s if item.motion_id else 0.0
         else:
             play = longest.get(item.pk, 0.0)
-        total += max(float(study.min_seconds), play + SECONDS_PER_CANDIDATE * counts.get(item.pk, 0))
+        # A pair or best-of-N task shows only some of the item's candidates.
+        shown = protocols.shown_per_task(study, counts.get(item.pk, 0))
+        total += max(float(study.min_seconds), play + SECONDS_PER_CANDIDATE * shown)
     return total / len(items)
 
 
@@ -178,4 +181,4 @@ def launch_summary(study: Study) -> LaunchSummary:
         raters_needed=math.ceil(wanted / study.items_per_assignment) if study.items_per_assignment else 0,
         seconds_per_task=round(per_task, 1), minutes_per_rater=round((tasks + quiz) * per_task / 60, 1),
         provider=study.get_provider_display(), merged=dups["merged"], shown_twice=dups["shown_twice"],
-        problems=problems)
+        problems=problems, protocol=protocol_summary(study))

@@ -3,6 +3,7 @@ and the protocol twin of a study (mixed designs)."""
 import pytest
 from django.urls import reverse
 
+from backend.raters import launch
 from backend.studies import publishing, twins
 from backend.studies.models import Candidate, Study
 
@@ -57,6 +58,11 @@ def test_publish_states_the_protocol_and_refuses_what_items_cannot_meet(rc, make
     page = rc.get(reverse("rating:publish", args=[study.slug])).content.decode()
     assert "Best of N (choose one of 2–4, all good, all bad); 3 candidates side by side per task" in page
     assert "of which each task shows 3, counterbalanced across raters" in page
+    # A confirm applies only to the protocol that was shown.
+    before = launch.launch_summary(study).fingerprint
+    study.protocol = "pairwise"
+    study.save()
+    assert launch.launch_summary(study).fingerprint != before
 
 
 def test_publish_refuses_items_with_too_few_distinct_candidates(make_study):
