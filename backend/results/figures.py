@@ -480,6 +480,9 @@ FIGURES = {
 }
 
 
+PROTOCOL_FIGURES = ("protocol_worth", "protocol_shares")  # pairwise and best of N only, never a ranking study
+
+
 def available(payload) -> list[str]:
     return [name for name, (_, _, ok) in FIGURES.items() if ok(payload)]
 

@@ -197,6 +197,25 @@ def point_and_statistic(data: BestOfNData, f: ChoiceFit | None):
     return point, stat
 
 
+def position_bias(data: BestOfNData) -> dict | None:
+    """Share of the picks made at each display position, over the tasks that showed the most common number of
+    candidates, with a χ² test against equal shares (None without picks)."""
+    from scipy import stats
+
+    sizes = [len(t) for t, v in zip(data.shown, data.verdict) if v == PICK]
+    if not sizes:
+        return None
+    size = max(set(sizes), key=sizes.count)
+    counts = np.zeros(size)
+    for t, v, p in zip(data.shown, data.verdict, data.pick):
+        if v == PICK and len(t) == size:
+            counts[p] += 1
+    n = counts.sum()
+    chi2, pval = stats.chisquare(counts) if n and size > 1 else (float("nan"), float("nan"))
+    return {"n_picks": int(n), "n_shown": size, "first_share": counts / n, "chi2": float(chi2),
+            "p_value": float(pval)}
+
+
 def summarise(data: BestOfNData, labels=None, n_boot: int = 1000, scheme: str = "raters+items", seed: int = 0,
               level: float = 0.95) -> dict:
     n = data.n_systems
@@ -217,7 +236,7 @@ def summarise(data: BestOfNData, labels=None, n_boot: int = 1000, scheme: str = 
             "verdicts": verdicts, "fitted": f is not None, "systems": rows,
             "fitted_systems": [] if f is None else f.systems.tolist(),
             "alpha": None if f is None else f.alpha, "connected": None if f is None else f.connected,
-            "shown_sizes": sorted({len(t) for t in data.shown}),
+            "shown_sizes": sorted({len(t) for t in data.shown}), "position": position_bias(data),
             "bootstrap": {"n_boot": n_boot if data.m else 0, "scheme": scheme, "level": level, "seed": seed}}
 
 

@@ -276,6 +276,20 @@ def point_and_statistic(data: PairwiseData, f: DavidsonFit | None, both_bad: str
     return point, stat
 
 
+def position_bias(data: PairwiseData) -> dict:
+    """Share of the decided answers that preferred the candidate shown first (A), with a two-sided binomial
+    test against ½; counterbalanced A/B positions make a bias cost precision, not validity."""
+    from scipy import stats
+
+    decided = (data.outcome == LEFT) | (data.outcome == RIGHT)
+    # a task split over several system pairs (merged candidates) counts once: weights sum to 1 per task
+    n = float(data.weight[decided].sum())
+    left = float(data.weight[data.outcome == LEFT].sum())
+    k, m = round(left), round(n)
+    p = float(stats.binomtest(k, m, 0.5).pvalue) if m else float("nan")
+    return {"n_decided": n, "first_share": left / n if n else float("nan"), "p_value": p}
+
+
 def summarise(data: PairwiseData, labels=None, n_boot: int = 1000, scheme: str = "raters+items", seed: int = 0,
               level: float = 0.95, both_bad: str = "exclude") -> dict:
     """Everything the page and the exports show for a pairwise study (plain Python, NaN as float nan)."""
@@ -306,6 +320,7 @@ def summarise(data: PairwiseData, labels=None, n_boot: int = 1000, scheme: str =
             "matrix": {"wins": c["wins"], "ties": c["ties"], "both_bad": c["both_bad"], "n": c["n"],
                        "win_share": point["win_share"], "tie_share": point["tie_share"],
                        "both_bad_share": point["both_bad_share"]},
+            "position": position_bias(data),
             "bootstrap": {"n_boot": n_boot if f is not None else 0, "scheme": scheme, "level": level, "seed": seed}}
 
 

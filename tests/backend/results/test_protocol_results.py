@@ -117,7 +117,7 @@ def test_pairwise_study_page_and_exports(rc, researcher):
     worth_rows = re.findall(r'<tr data-system="([^"]+)">', html)
     assert worth_rows[0] == "P-good" and worth_rows[-1] == "P-worst" and len(worth_rows) == 4
     assert 'data-figure="protocol_worth"' in html and 'data-figure="protocol_shares"' in html
-    assert "pairwise-matrix" in html
+    assert "pairwise-matrix" in html and 'data-position="pairwise"' in html
     svg = rc.get("/results/pw/figures/protocol_worth.svg")
     assert svg.status_code == 200 and b"<svg" in svg.content
     pairs = _prefs(rc, "pw")
@@ -151,6 +151,7 @@ def test_best_of_n_study_page_and_pairs(rc, researcher):
     html = _page(rc, "bon")
     assert 'data-protocol="best_of_n"' in html and "All good" in html and "All bad" in html
     assert re.findall(r'<tr data-system="([^"]+)">', html)[0] == "P-good"
+    assert 'data-position="best_of_n"' in html
     pairs = _prefs(rc, "bon")
     expected = 0
     for t in _accepted("bon"):

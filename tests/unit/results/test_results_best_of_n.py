@@ -86,3 +86,11 @@ def test_no_picks_is_no_fit_but_still_shares():
     assert bn.summarise(_data([], 3), n_boot=10)["fitted"] is False
     s = bn.summarise(_data([([[0], [1]], "all_bad", -1)] * 3, 2), n_boot=10)
     assert s["fitted"] is False and s["systems"][0]["all_bad_share"] == 1.0
+
+
+def test_position_bias_by_display_position():
+    tasks = [([[0], [1], [2]], "pick", 0)] * 6 + [([[2], [0], [1]], "pick", 1)] * 3 + [([[0], [1]], "pick", 1)]
+    pb = bn.position_bias(_data(tasks, 3))
+    assert pb["n_shown"] == 3 and pb["n_picks"] == 9
+    np.testing.assert_allclose(pb["first_share"], [6 / 9, 3 / 9, 0])
+    assert pb["p_value"] < 0.05

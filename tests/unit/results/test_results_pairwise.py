@@ -127,3 +127,12 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="system indices"):
         pw.PairwiseData.from_records([(0, 5, "left", 0, 0)], 3)
     assert pw.fit(pw.PairwiseData.from_records(_records({(0, 1): (0, 0, 3, 2)}), 2)) is None
+
+
+def test_position_bias_counts_decided_answers_by_the_side_shown():
+    recs = [(0, 1, "left", 0, 0)] * 30 + [(1, 0, "left", 0, 0)] * 30 + [(0, 1, "right", 0, 0)] * 10 + \
+        [(0, 1, "tie", 0, 0)] * 5
+    pb = pw.position_bias(pw.PairwiseData.from_records(recs, 2))
+    assert pb["n_decided"] == 70 and pb["first_share"] == pytest.approx(60 / 70) and pb["p_value"] < 0.001
+    even = pw.position_bias(pw.PairwiseData.from_records([(0, 1, "left", 0, 0), (0, 1, "right", 0, 0)], 2))
+    assert even["first_share"] == 0.5 and even["p_value"] == pytest.approx(1.0)

@@ -96,7 +96,7 @@ def test_full_simulated_study_has_every_figure():
     from backend.results.aggregation import clean, rater_aware
 
     out["rater_aware"] = clean(rater_aware.summarise(d, out["labels"], n_boot=100))   # as computing.py adds it
-    assert set(figures.available(out)) == set(figures.FIGURES)
+    assert set(figures.available(out)) == set(figures.FIGURES) - set(figures.PROTOCOL_FIGURES)
     text = _assert_clean(out)
     assert "N = 60 accepted rankings" in figures.to_svg(figures.build(out, "rank_distribution"), "rank_distribution")
     assert len(text) > 1000
