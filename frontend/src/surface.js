@@ -51,12 +51,17 @@ export class Surface {
     const box = enclosing(stages) ?? { left: host.left, top: host.top, width: 1, height: 1 };
     const width = Math.max(1, box.width);
     const height = Math.max(1, box.height);
-    // offsets from the host's padding box, which positions the canvas (the host is position: relative)
+    // Offsets from the host's padding box, which positions the canvas (the host is position: relative), in
+    // percent of it: when the page narrows, the canvas narrows with the host at once instead of overflowing
+    // it until the resize observer has measured again.
+    const w = Math.max(1, this.host.clientWidth);
+    const h = Math.max(1, this.host.clientHeight);
+    const pc = (v, of) => `${(100 * v) / of}%`;
     Object.assign(this.canvas.style, {
-      left: `${box.left - host.left - this.host.clientLeft}px`,
-      top: `${box.top - host.top - this.host.clientTop}px`,
-      width: `${width}px`,
-      height: `${height}px`,
+      left: pc(box.left - host.left - this.host.clientLeft, w),
+      top: pc(box.top - host.top - this.host.clientTop, h),
+      width: pc(width, w),
+      height: pc(height, h),
     });
     this.renderer.setSize(width, height, false);
     this.full.set(0, 0, width, height);
