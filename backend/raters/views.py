@@ -14,6 +14,7 @@ database connection dropped is run again (`@idempotent`, backend/dbretry.py).
 import math
 
 from django.contrib import messages
+from django.db.models import Count
 from django.http import HttpResponseNotAllowed, JsonResponse
 from django.shortcuts import redirect, render
 from django.urls import reverse
@@ -377,7 +378,9 @@ def done(request, slug):
         return redirect("raters:start", slug=slug)
     if assignment.status == Assignment.Status.ACTIVE and assignment.consented_at:
         return redirect("raters:next", slug=slug)
-    counts = {s: assignment.tasks.filter(status=s).exclude(purpose=Task.Purpose.QUIZ).count() for s in Task.Status.values}
+    tally = dict(assignment.tasks.exclude(purpose=Task.Purpose.QUIZ).order_by().values_list("status")
+                 .annotate(n=Count("id")))  # one query for every status
+    counts = {s: tally.get(s, 0) for s in Task.Status.values}
     context = {"study": study, "assignment": assignment, "completion": providers.completion(study, assignment),
                "counts": counts, "Status": Assignment.Status}
     if assignment.status == Assignment.Status.NOT_QUALIFIED:

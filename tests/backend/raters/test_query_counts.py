@@ -20,6 +20,7 @@ pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 TASK_PAGE = 5  # session, the rater's task with its assignment, rater and study, first served, progress, candidates
 NEXT_PENDING = 7  # study, session, assignment, its lock (savepoint, SELECT … FOR UPDATE, release), the pending task
 NEXT_NEW = 16  # … plus choosing and claiming an item and inserting the task (backend/raters/pool.py)
+DONE = 4  # study, session, assignment, its tasks counted by status (one query)
 SUBMIT = 16  # session, task (with its study), the UPDATE, then the next task as /next/ would choose it
 
 
@@ -52,7 +53,7 @@ def test_task_page_next_and_submission_query_counts(rater, django_assert_max_num
     assert re.fullmatch(r"/r/s1/task/\d+/", response["Location"]) and response["Location"] != url
 
 
-def test_a_task_costs_two_requests(rater):
+def test_a_task_costs_two_requests(rater, django_assert_max_num_queries):
     """Page, submission, page, submission…: no hop through /next/ between tasks, and the last answer opens the
     completion page."""
     url = rater.get("/r/s1/next/")["Location"]
@@ -70,6 +71,9 @@ def test_a_task_costs_two_requests(rater):
     assert url == "/r/s1/done/" and len(seen) == 3
     assert Task.objects.filter(pk__in=seen, status=Task.Status.ACCEPTED).count() == 3
     assert len(queries) <= 3 * (TASK_PAGE + 1 + SUBMIT)  # + the test's own lookup of each task
+    with django_assert_max_num_queries(DONE):
+        done = rater.get(url)
+    assert done.status_code == 200 and done.context["counts"]["accepted"] == 3
 
 
 def test_widget_json_answer_names_the_next_task(rater):
