@@ -61,6 +61,11 @@ def play(stack: Stack, slug: str, raters: int, per: int, k: int, hold: float, ma
             "outcomes": outcomes, "load_before": load_before, "load_after": os.getloadavg()[0], **book}
 
 
+def server_ms(r: dict) -> float:
+    """Server CPU per task cycle: gunicorn + PostgreSQL + Redis (the sessions), not the load generator."""
+    return sum(v for k, v in r["cpu_ms"].items() if k != "load generator")
+
+
 def show(name: str, r: dict):
     print(f"{name}: {r['raters']} raters, {r['submissions']} submissions in {r['wall_s']:.1f} s = {r['per_s']:.1f}/s; "
           f"submit p50 {r['p50']:.0f} ms, p95 {r['p95']:.0f} ms, p99 {r['p99']:.0f} ms; "
@@ -69,9 +74,10 @@ def show(name: str, r: dict):
           f"over-filled items {r['over_filled_items']}, duplicate rows {r['duplicate_rows']}, same rater twice "
           f"{r['same_rater_twice']}; completed {r['completed']}/{r['raters']}; retries {r['retries']}; outcomes {r['outcomes']}")
     cpu = r["cpu_ms"]
-    per_task = cpu["gunicorn"] + cpu["postgres"]
+    per_task = server_ms(r)
     print(f"    server CPU per task cycle ({r['requests_per_task']:.2f} requests per submission, the rater's whole "
-          f"session included): gunicorn {cpu['gunicorn']:.1f} ms + PostgreSQL {cpu['postgres']:.1f} ms = {per_task:.1f} ms; "
+          f"session included): gunicorn {cpu['gunicorn']:.1f} ms + PostgreSQL {cpu['postgres']:.1f} ms + Redis "
+          f"{cpu.get('redis', 0):.1f} ms = {per_task:.1f} ms; "
           f"{os.cpu_count()} dedicated cores would sustain about {1000 * (os.cpu_count() or 1) / max(per_task, 1e-3):.0f} "
           f"submissions/s; the load generator itself used {cpu['load generator']:.1f} ms per task on the same cores")
 
@@ -134,8 +140,7 @@ def main() -> int:
             show("load", run)
             if before:
                 show(f"load on {args.baseline_rev} (run first)", before)
-                cpu_b = before["cpu_ms"]["gunicorn"] + before["cpu_ms"]["postgres"]
-                cpu_a = run["cpu_ms"]["gunicorn"] + run["cpu_ms"]["postgres"]
+                cpu_b, cpu_a = server_ms(before), server_ms(run)
                 print(f"this tree vs {args.baseline_rev}: server CPU per task {cpu_a:.1f} vs {cpu_b:.1f} ms ({cpu_b / cpu_a:.2f}x), "
                       f"{run['per_s']:.1f} vs {before['per_s']:.1f} submissions/s, requests per task "
                       f"{run['requests_per_task']:.2f} vs {before['requests_per_task']:.2f}")
