@@ -81,6 +81,8 @@ def compute_payload(sd: StudyData, progress=None) -> dict:
         payload["metrics"] = payload["protocol_results"]["metrics"]
         payload["n_raters"] = len(np.unique(sd.data.raters)) if sd.data.m else 0
         payload["n_items"] = len(np.unique(sd.data.items)) if sd.data.m else 0
+        first = payload["protocol_results"]["by_criterion"][payload["protocol_results"]["criteria"][0]["key"]]
+        payload["raters"] = [{"rater": r["rater"], "tau": r["tau"], "n_tau": round(r["n"])} for r in first["raters"]]
     payload["systems_meta"] = [{"id": s.id, "name": s.name, "kind": s.kind, "kind_label": s.get_kind_display()}
                                for s in sd.systems]
     payload["items_meta"] = [{"id": it.id, "external_id": it.external_id} for it in sd.items]

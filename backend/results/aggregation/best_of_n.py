@@ -216,6 +216,32 @@ def position_bias(data: BestOfNData) -> dict | None:
             "p_value": float(pval)}
 
 
+def rater_agreement(data: BestOfNData, f: ChoiceFit | None) -> dict:
+    """As pairwise.rater_agreement: each pick is scored over the pairs it implies (the pick over each other
+    shown system), +1 where the pick has the higher worth fitted without the rater, −1 where lower; the
+    weighted mean is the rater's Kendall τ with the others' consensus. {"tau": (n_raters,), "n": (n_raters,)}.
+    The refits use the small prior (α = 0.01) so that leaving a rater out never leaves a worth infinite."""
+    R = int(data.raters.max() + 1) if data.m else 0
+    tau, n_pairs = np.full(R, np.nan), np.zeros(R)
+    if f is None or R == 0:
+        return {"tau": tau, "n": n_pairs}
+    d, systems, task, weight, _ = design(data)
+    keep = (data.raters[None, task] != np.arange(R)[:, None]).astype(float) * weight[None]   # (R, rows)
+    _, chosen, offered, _ = data.choices()
+    th, ok = choice_sets.newton(d, keep, initial=f.theta, alpha=np.full(R, max(f.alpha, pl.DEFAULT_SPARSE_ALPHA)))
+    theta = np.full((R, data.n_systems), np.nan)
+    theta[:, systems] = np.where(ok[:, None], th, np.nan)
+    num = np.zeros(R)
+    for t, c, off, w in zip(task, chosen, offered, weight):
+        r = data.raters[t]
+        for s in off:
+            if s != c and np.isfinite(theta[r, c] - theta[r, s]):
+                num[r] += w * np.sign(theta[r, c] - theta[r, s])
+                n_pairs[r] += w
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {"tau": np.where(n_pairs > 0, num / n_pairs, np.nan), "n": n_pairs}
+
+
 def summarise(data: BestOfNData, labels=None, n_boot: int = 1000, scheme: str = "raters+items", seed: int = 0,
               level: float = 0.95) -> dict:
     n = data.n_systems
@@ -237,6 +263,8 @@ def summarise(data: BestOfNData, labels=None, n_boot: int = 1000, scheme: str = 
             "fitted_systems": [] if f is None else f.systems.tolist(),
             "alpha": None if f is None else f.alpha, "connected": None if f is None else f.connected,
             "shown_sizes": sorted({len(t) for t in data.shown}), "position": position_bias(data),
+            "raters": [{"rater": r, "tau": t, "n": float(n)} for r, (t, n) in
+                       enumerate(zip(*rater_agreement(data, f).values()))],
             "bootstrap": {"n_boot": n_boot if data.m else 0, "scheme": scheme, "level": level, "seed": seed}}
 
 

@@ -290,6 +290,35 @@ def position_bias(data: PairwiseData) -> dict:
     return {"n_decided": n, "first_share": left / n if n else float("nan"), "p_value": p}
 
 
+def rater_agreement(data: PairwiseData, f: DavidsonFit | None, both_bad: str = "exclude") -> dict:
+    """Each rater against the others: the worths are refitted without the rater, and each of the rater's
+    decided answers scores +1 when it prefers the system with the higher leave-one-out worth, −1 when the
+    lower. The weighted mean is the rater's Kendall τ with that consensus over the pairs they judged.
+    Returns {"tau": (n_raters,), "n": (n_raters,)} (NaN where a rater decided nothing)."""
+    R = int(data.raters.max() + 1) if data.m else 0
+    tau, n_dec = np.full(R, np.nan), np.zeros(R)
+    if f is None or R == 0:
+        return {"tau": tau, "n": n_dec}
+    w = (data.raters[None, :] != np.arange(R)[:, None]).astype(float)
+    wins, ties = _fit_matrices(counts(data, w), both_bad)
+    sub = np.ix_(np.arange(R), f.systems, f.systems)
+    alpha = np.where(pl.strongly_connected(wins[sub] + ties[sub] / 2), f.alpha, max(f.alpha, pl.DEFAULT_SPARSE_ALPHA))
+    th, _, ok = fit_counts(wins[sub], ties[sub], alpha=alpha, initial=f.theta)
+    theta = np.full((R, data.n_systems), np.nan)
+    theta[:, f.systems] = np.where(ok[:, None], th, np.nan)
+    decided = np.flatnonzero((data.outcome == LEFT) | (data.outcome == RIGHT))
+    r = data.raters[decided]
+    pref = np.where(data.outcome[decided] == LEFT, data.left[decided], data.right[decided])
+    other = np.where(data.outcome[decided] == LEFT, data.right[decided], data.left[decided])
+    score = np.sign(theta[r, pref] - theta[r, other])
+    ok_rows = np.isfinite(score)
+    wt = data.weight[decided] * ok_rows
+    n_dec = np.bincount(r, weights=wt, minlength=R)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = np.bincount(r, weights=np.where(ok_rows, score, 0.0) * wt, minlength=R) / n_dec
+    return {"tau": np.where(n_dec > 0, tau, np.nan), "n": n_dec}
+
+
 def summarise(data: PairwiseData, labels=None, n_boot: int = 1000, scheme: str = "raters+items", seed: int = 0,
               level: float = 0.95, both_bad: str = "exclude") -> dict:
     """Everything the page and the exports show for a pairwise study (plain Python, NaN as float nan)."""
@@ -320,8 +349,12 @@ def summarise(data: PairwiseData, labels=None, n_boot: int = 1000, scheme: str =
             "matrix": {"wins": c["wins"], "ties": c["ties"], "both_bad": c["both_bad"], "n": c["n"],
                        "win_share": point["win_share"], "tie_share": point["tie_share"],
                        "both_bad_share": point["both_bad_share"]},
-            "position": position_bias(data),
+            "position": position_bias(data), "raters": _rater_rows(rater_agreement(data, f, both_bad)),
             "bootstrap": {"n_boot": n_boot if f is not None else 0, "scheme": scheme, "level": level, "seed": seed}}
+
+
+def _rater_rows(ra: dict) -> list:
+    return [{"rater": r, "tau": ra["tau"][r], "n": float(ra["n"][r])} for r in range(len(ra["tau"]))]
 
 
 def _ci(ci, j):

@@ -118,6 +118,10 @@ def test_pairwise_study_page_and_exports(rc, researcher):
     assert worth_rows[0] == "P-good" and worth_rows[-1] == "P-worst" and len(worth_rows) == 4
     assert 'data-figure="protocol_worth"' in html and 'data-figure="protocol_shares"' in html
     assert "pairwise-matrix" in html and 'data-position="pairwise"' in html
+    # every rater has a tau with the others' consensus in the raters table
+    raters = html[html.index('id="raters"'):]
+    assert "with the worths fitted without them" in raters
+    assert len(re.findall(r'<td class="n">[+−-]?\d\.\d\d <span class="ci">\(\d+\)</span></td>', raters)) == 8
     svg = rc.get("/results/pw/figures/protocol_worth.svg")
     assert svg.status_code == 200 and b"<svg" in svg.content
     pairs = _prefs(rc, "pw")

@@ -94,3 +94,18 @@ def test_position_bias_by_display_position():
     assert pb["n_shown"] == 3 and pb["n_picks"] == 9
     np.testing.assert_allclose(pb["first_share"], [6 / 9, 3 / 9, 0])
     assert pb["p_value"] < 0.05
+
+
+def test_rater_agreement_with_the_others_picks():
+    tasks, raters = [], []
+    for r in range(4):
+        for _ in range(10):
+            tasks.append(([[0], [1], [2]], "pick", 2 if r == 3 else 0))
+            raters.append(r)
+    tasks.append(([[0], [1], [2]], "pick", 1))
+    raters.append(0)
+    d = bn.BestOfNData(shown=[t[0] for t in tasks], verdict=[0] * len(tasks), pick=[t[2] for t in tasks],
+                       raters=raters, items=[0] * len(tasks), n_systems=3)
+    ra = bn.rater_agreement(d, bn.fit(d))
+    assert ra["tau"][3] == pytest.approx(-1.0) and all(ra["tau"][:3] > 0.5)
+    assert ra["n"][1] == 20   # 10 picks, each over 2 others

@@ -136,3 +136,16 @@ def test_position_bias_counts_decided_answers_by_the_side_shown():
     assert pb["n_decided"] == 70 and pb["first_share"] == pytest.approx(60 / 70) and pb["p_value"] < 0.001
     even = pw.position_bias(pw.PairwiseData.from_records([(0, 1, "left", 0, 0), (0, 1, "right", 0, 0)], 2))
     assert even["first_share"] == 0.5 and even["p_value"] == pytest.approx(1.0)
+
+
+def test_rater_agreement_flags_the_rater_who_answers_against_the_others():
+    recs = []
+    for rater in range(4):
+        for t in range(20):
+            i, j = (0, 1) if t % 2 else (1, 2)
+            good = rater != 3          # rater 3 always prefers the worse system
+            recs.append((i, j, "left" if good else "right", rater, t % 5))
+    data = pw.PairwiseData.from_records(recs + [(2, 0, "left", 0, 0)], 3)
+    ra = pw.rater_agreement(data, pw.fit(data))
+    assert ra["tau"][3] == pytest.approx(-1.0) and all(ra["tau"][:3] > 0.8)
+    assert ra["n"].tolist() == [21, 20, 20, 20]
