@@ -124,6 +124,7 @@ def test_pairwise_study_page_and_exports(rc, researcher):
     assert len(re.findall(r'<td class="n">[+−-]?\d\.\d\d <span class="ci">\(\d+\)</span></td>', raters)) == 8
     svg = rc.get("/results/pw/figures/protocol_worth.svg")
     assert svg.status_code == 200 and b"<svg" in svg.content
+    assert 'href="/results/pw/export/preferences.jsonl"' in html and 'href="/results/pw/export/answers.csv"' in html
     pairs = _prefs(rc, "pw")
     assert len(pairs) == _accepted("pw").count()           # one record per pairwise answer
     labels = {p["label"] for p in pairs}
