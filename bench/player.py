@@ -31,6 +31,8 @@ from worker.render.synthetic import walking_figure
 
 BUILD = ROOT / "backend" / "static" / "frontend"
 ORIGIN = "http://bench.test"
+# the players' test hooks; builds before frontend/src/hooks.js (a --baseline-rev) had a bare global
+PLAYERS = "(window.motionEvalHooks?.players ?? window.__motionPlayers)"
 ARGS = ["--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 
 
@@ -90,12 +92,13 @@ def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) 
         load_before = os.getloadavg()[0]
         page.goto(f"{ORIGIN}/page")
         if n_players:
-            page.wait_for_function(f"window.motionEvalHooks?.players?.length === {n_players} && "
-                                   "motionEvalHooks.players.every(p => p.state.ready)", timeout=30000)
+            page.wait_for_function(f"({PLAYERS})?.length === {n_players} && "
+                                   f"({PLAYERS}).every(p => p.state.ready)", timeout=30000)
         page.wait_for_timeout(1500)  # shader compile and first frames
         cpu0 = browser_cpu_s()
         result = page.evaluate("""async (seconds) => {
-            const p = window.motionEvalHooks?.players?.[0];
+            const players = """ + PLAYERS + """;
+            const p = players?.[0];
             let rafs = 0, t0 = performance.now();
             const pos = () => p ? p.controller.clock.position(performance.now()) : 0;
             const f0 = pos(), r0 = p ? p.state.renders : 0;
@@ -103,7 +106,7 @@ def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) 
             const dt = (performance.now() - t0) / 1000;
             return { raf_per_s: rafs / dt, drawn_per_s: p ? (p.state.renders - r0) / dt : 0,
                      clip_frames_per_s: p ? (pos() - f0) / dt : 0,
-                     spread: p ? Math.max(...motionEvalHooks.players.map(q => q.frame)) - Math.min(...motionEvalHooks.players.map(q => q.frame)) : 0 };
+                     spread: p ? Math.max(...players.map(q => q.frame)) - Math.min(...players.map(q => q.frame)) : 0 };
         }""", seconds)
         cpu = browser_cpu_s() - cpu0
         frames = result["drawn_per_s"] * seconds or result["raf_per_s"] * seconds
