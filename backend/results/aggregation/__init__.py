@@ -11,6 +11,11 @@ partial lists), with rater and item indices per ranking. Each module is small an
 - metrics        Kendall τ between human and automatic-metric orderings
 - summary        analyse(): everything in one JSON-ready dict
 - simulate       rankings from a known PL model
+- pairwise       Bradley–Terry with ties (Davidson) for the pairwise protocol
+- best_of_n      Plackett–Luce top-1 and the all good / all bad shares for best of N
+- criteria       worths compared across questions and across studies (τ_b, ρ with intervals)
+- preferences    the (chosen, rejected) pairs each protocol's answer implies
+- resampling     the cluster bootstrap for weighted rows of any protocol
 """
 from .data import PAD, RankingData
 from .summary import analyse, clean
