@@ -90,7 +90,11 @@ class AttLayer(nn.Module):
     def attend(self, query: torch.Tensor, keys: torch.Tensor, values: torch.Tensor,
                mask: torch.Tensor | None) -> torch.Tensor:
         """query (B, query_dim); keys/values = W_k/W_v of the text, projected once (B, L, value_dim)."""
-        weights = torch.bmm(keys, self.W_q(query)[..., None])[..., 0] / math.sqrt(self.dim)
+        return self.attend_scores(torch.bmm(keys, self.W_q(query)[..., None])[..., 0], values, mask)
+
+    def attend_scores(self, scores: torch.Tensor, values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """Attention output for the scores keys·W_q(query) (B, L)."""
+        weights = scores / math.sqrt(self.dim)
         if mask is not None:
             weights = weights.masked_fill(~mask, float("-inf"))
         return torch.bmm(F.softmax(weights, dim=1)[:, None], values)[:, 0]
@@ -98,16 +102,18 @@ class AttLayer(nn.Module):
 
 @dataclass
 class GRUState:
-    """Decoder state for one-token steps: per-layer hidden states and the text projected to attention keys and
-    values once (rows as the hidden states)."""
+    """Decoder state for one-token steps: per-layer hidden states and the text projected once (rows as the
+    hidden states). The attention scores keys·W_q(h) are computed as (keys·W_q)·h + keys·b_q: ``query_keys``
+    holds keys·W_q and ``key_bias`` keys·b_q, so no step multiplies its hidden state by W_q."""
     hidden: list[torch.Tensor]
-    keys: torch.Tensor
+    query_keys: torch.Tensor  # (B, L, query_dim)
+    key_bias: torch.Tensor  # (B, L)
     values: torch.Tensor
     mask: torch.Tensor | None  # (B, L) True on real text steps
 
     def select(self, rows: torch.Tensor) -> GRUState:
-        return GRUState([h.index_select(0, rows) for h in self.hidden], self.keys.index_select(0, rows),
-                        self.values.index_select(0, rows),
+        return GRUState([h.index_select(0, rows) for h in self.hidden], self.query_keys.index_select(0, rows),
+                        self.key_bias.index_select(0, rows), self.values.index_select(0, rows),
                         None if self.mask is None else self.mask.index_select(0, rows))
 
 
@@ -126,15 +132,36 @@ class MotionEarlyAttDecoder(nn.Module):
 
     def start(self, enc_seq: torch.Tensor, enc_last: torch.Tensor, mask: torch.Tensor | None) -> GRUState:
         hidden = list(self.z2init(enc_last).split(self.hidden_size, dim=-1))
-        return GRUState(hidden, self.att_layer.W_k(enc_seq), self.att_layer.W_v(enc_seq), mask)
+        att, keys = self.att_layer, self.att_layer.W_k(enc_seq)
+        return GRUState(hidden, keys @ att.W_q.weight, keys @ att.W_q.bias, att.W_v(enc_seq), mask)
 
     def step(self, tokens: torch.Tensor, state: GRUState) -> torch.Tensor:
         """Feed tokens (B,); updates state.hidden; returns logits (B, vocab)."""
-        att = self.att_layer.attend(state.hidden[-1], state.keys, state.values, state.mask)
-        h = self.att_linear(torch.cat([att, self.input_emb(tokens)], -1))
+        scores = torch.baddbmm(state.key_bias[..., None], state.query_keys, state.hidden[-1][..., None])[..., 0]
+        att = self.att_layer.attend_scores(scores, state.values, state.mask)
+        linear, norm_act = self.att_linear[0], self.att_linear[1:]
+        if torch.is_grad_enabled():
+            h = linear(torch.cat([att, self.input_emb(tokens)], -1))
+        else:  # the token half of the input layer is a lookup in a table made once per set of weights
+            w_att, token_rows = self._token_table()
+            h = torch.addmm(token_rows[tokens], att, w_att)
+        h = norm_act(h)
         for i, cell in enumerate(self.gru):
             h = state.hidden[i] = cell(h, state.hidden[i])
         return self.trg_word_prj(h)
+
+    def _token_table(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(W_att transposed, input_emb · W_tok + b) of att_linear's Linear split into its attention and token
+        halves, kept until a weight changes (in place or replaced)."""
+        linear, emb = self.att_linear[0], self.input_emb.weight
+        key = tuple((p.data_ptr(), p._version) for p in (linear.weight, linear.bias, emb))
+        if getattr(self, "_table_key", None) != key:
+            hid = self.hidden_size
+            with torch.inference_mode():
+                self._table = (linear.weight[:, :hid].t().contiguous(),
+                               torch.addmm(linear.bias, emb, linear.weight[:, hid:].t()))
+            self._table_key = key
+        return self._table
 
 
 def length_mask(lens: torch.Tensor, n: int) -> torch.Tensor:
