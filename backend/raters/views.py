@@ -89,6 +89,10 @@ def rules(study: Study) -> list[tuple[str, str]]:
            "once; anything else is refused with a message and you can correct it.")
     if answers.is_choice(study):
         how = choice_rule(study, things, shown)
+    elif study.criteria:
+        crits = answers.criteria(study)
+        how += (f" Each task asks {len(crits)} questions about the same {things} ("
+                + "; ".join(c.question for c in crits) + "), each with its own ranking; answer every one.")
     out = [
         ("How to answer", how),
         (f"At least {study.min_seconds} seconds per task",
@@ -234,6 +238,10 @@ def _task_page(request, study, task, *, progress, problems=(), data=None, status
         "percent": round(100 * (progress["current"] - 1) / progress["total"]) if progress["total"] else 0,
     }
     if not answers.is_choice(study):
+        if study.criteria:  # one ranking per named question
+            context["ranking_blocks"] = [{"key": c.key, "question": c.question, "field": answers.field_name(study, c.key),
+                                          "value": values.get(answers.field_name(study, c.key), "")}
+                                         for c in answers.criteria(study)]
         return render(request, "raters/task.html", context, status=status)
     context["questions"] = choice_questions(study, candidates, values)
     context["shown"] = [{"candidate": c, "label": answers.label(k)} for k, c in enumerate(candidates)]

@@ -68,7 +68,7 @@ class StudyForm(forms.ModelForm):
         required=False, label="Questions (per-criterion)",
         help_text="Two or more named questions asked about the same candidates in every task, one per line "
                   "(e.g. “matches-text: Which motion matches the description?” and “natural: Which looks "
-                  "natural?”), each answered with the protocol. Empty: one question. Pairwise and best of N only.")
+                  "natural?”), each answered with the protocol (a ranking, or a choice). Empty: one question.")
     completion_redirect = forms.URLField(
         required=False, assume_scheme="https", max_length=200, label="Completion redirect URL",
         help_text="Where raters go when they finish; {code} is replaced by the outcome's code. "
@@ -203,9 +203,6 @@ class StudyForm(forms.ModelForm):
 
     def _clean_protocol(self, data):
         protocol, shown, n = data.get("protocol"), data.get("shown_per_task"), data.get("candidates_per_item")
-        if data.get("criteria") and protocol == Study.Protocol.RANKING:
-            self.add_error("criteria", "Named questions are asked with the pairwise or best-of-N protocol; a ranking "
-                                       "task asks one question. Choose one of those protocols, or leave this empty.")
         if shown is not None and protocol != Study.Protocol.BEST_OF_N:
             self.add_error("shown_per_task", "Only best of N shows a chosen number of candidates (ranking shows every "
                                              "candidate, pairwise two): leave this empty.")

@@ -112,11 +112,8 @@ def protocol_summary(study: Study) -> str:
 
 def protocol_problems(study: Study, items) -> list[str]:
     """Protocol settings the items cannot meet: best of N showing more candidates than an item has (after
-    identical ones are merged), per-criterion questions on a ranking, a pair of one candidate."""
+    identical ones are merged), a pair of one candidate."""
     problems = []
-    if study.criteria and study.protocol == Study.Protocol.RANKING:
-        problems.append("named questions (per-criterion) are asked with the pairwise or best-of-N protocol, not with a "
-                        "ranking: choose one of those protocols or remove the questions")
     if study.protocol == Study.Protocol.RANKING:
         return problems
     want = protocols.PAIRWISE_SHOWN if study.protocol == Study.Protocol.PAIRWISE else (

@@ -12,7 +12,7 @@ from backend.studies.models import Candidate, Item, Study
 
 # Fields that are not the design: who, when, where, what status, and the protocol itself.
 NOT_COPIED = {"id", "slug", "title", "status", "owner", "created_at", "published_at", "closed_at", "protocol",
-              "shown_per_task", "criteria", "compare_with"}
+              "shown_per_task", "compare_with"}
 
 
 class TwinRefused(ValueError):
@@ -40,8 +40,6 @@ def make_twin(study: Study, protocol: str, owner) -> Study:
     twin = Study.objects.create(
         **fields, slug=twin_slug(study, protocol), title=f"{study.title} ({label})"[:200], owner=owner,
         protocol=protocol, compare_with=study,
-        # Named questions are asked only by the choice protocols; a ranking twin asks the study's one question.
-        criteria=study.criteria if protocol != Study.Protocol.RANKING else [],
         shown_per_task=study.shown_per_task if protocol == Study.Protocol.BEST_OF_N else None)
     for item in study.items.regular().prefetch_related("candidates"):
         copy = Item.objects.create(study=twin, external_id=item.external_id, motion_id=item.motion_id, text=item.text,

@@ -71,22 +71,25 @@ export function countdownText(msLeft, minSeconds) {
 }
 
 export class RankingWidget {
-  constructor(form, recorder = pageRecorder(), { now = () => performance.now(), fetch: fetchFn, navigate } = {}) {
+  /** `root`: the element holding this ranking's list and field (the form, or one `[data-ranking-block]` of a
+   * per-criterion study, whose field is `ranking-<key>`); only the `primary` widget of a form submits it. */
+  constructor(form, recorder = pageRecorder(), { now = () => performance.now(), fetch: fetchFn, navigate, root = form,
+    primary = true } = {}) {
     this.form = form;
     this.recorder = recorder;
     this.now = now;
     this.fetch = fetchFn ?? ((...args) => globalThis.fetch(...args));
     this.navigate = navigate ?? ((url) => form.ownerDocument.location.assign(url));
-    this.n = Number(form.dataset.n) || form.querySelectorAll("li[data-index]").length;
-    this.items = [...form.querySelectorAll("li[data-index]")];
+    this.n = Number(form.dataset.n) || root.querySelectorAll("li[data-index]").length;
+    this.items = [...root.querySelectorAll("li[data-index]")];
     this.list = this.items[0]?.parentElement;
-    this.field = form.querySelector('input[name="ranking"]');
+    this.field = root.querySelector('input[name="ranking"], input[name^="ranking-"]');
     this.eventsField = form.querySelector('input[name="events"]');
     this.status = document.createElement("p");
     this.status.className = "rk-status";
     this.status.setAttribute("aria-live", "polite");
     // One error region under the field: the server's (#ranking-errors, kept until the rater edits) or ours.
-    this.errors = form.querySelector("#ranking-errors");
+    this.errors = root === form ? form.querySelector("#ranking-errors") : root.querySelector(".ranking-errors");
     if (!this.errors) {
       this.errors = document.createElement("div");
       this.errors.id = "ranking-errors";
@@ -128,8 +131,10 @@ export class RankingWidget {
     this.submitButton = form.querySelector('button[type="submit"], input[type="submit"]');
     this.fetchSubmit = form.hasAttribute("data-submit-fetch") && (!!fetchFn || typeof globalThis.fetch === "function");
     this.sending = false;
-    form.addEventListener("submit", (e) => this.onSubmit(e));
-    form.addEventListener("formdata", (e) => e.formData.set("events", JSON.stringify(this.recorder)));
+    if (primary) {
+      form.addEventListener("submit", (e) => this.onSubmit(e));
+      form.addEventListener("formdata", (e) => e.formData.set("events", JSON.stringify(this.recorder)));
+    }
     let pending = null;
     recorder.onChange(() => {
       pending ??= setTimeout(() => {
@@ -141,7 +146,7 @@ export class RankingWidget {
     else if (serverErrors) this.reorderFrom(this.field.value);
     this.renumber();
     this.writeEvents();
-    this.startCountdown(form.querySelector("[data-wait-ms]"));
+    if (primary) this.startCountdown(form.querySelector("[data-wait-ms]"));
     if (serverErrors && this.field) {
       // A refused ranking: the field (described by the errors) gets the focus, in view.
       this.field.focus({ preventScroll: true });

@@ -10,9 +10,11 @@ import { injectStyle } from "./dom.js";
 export function mountAll(root = document) {
   injectStyle(css);
   const controllers = mountPlayers(root);
-  const forms = [...root.querySelectorAll("form[data-ranking-form]:not([data-ranking-ready])")].map((form) => {
+  const forms = [...root.querySelectorAll("form[data-ranking-form]:not([data-ranking-ready])")].flatMap((form) => {
     form.dataset.rankingReady = "";
-    return new RankingWidget(form);
+    const blocks = [...form.querySelectorAll("[data-ranking-block]")]; // one ranking per question
+    if (!blocks.length) return [new RankingWidget(form)];
+    return blocks.map((block, i) => new RankingWidget(form, undefined, { root: block, primary: i === 0 }));
   });
   for (const form of root.querySelectorAll("form[data-choice-form]:not([data-choice-ready])")) {
     form.dataset.choiceReady = "";

@@ -244,3 +244,32 @@ def test_best_of_three_motion_study_with_two_questions(page, phone, live_server,
     page.goto(f"{base}/studies/{study.slug}/work/{task.assignment_id}/")
     expect(page.locator("td.answer").first).to_contain_text("Which motion looks most natural? all bad")
     assert page.goto(f"{base}/results/{study.slug}/").status == 200
+
+
+def test_per_criterion_ranking_one_widget_per_question(page, live_server, media):
+    from tests.fixtures.studies import live_study
+    study = live_study(n_items=2, n_candidates=3, items_per_assignment=1, ratings_per_item=1, invite_token="pc",
+                       criteria=[{"key": "matches", "question": "Which matches the motion?"},
+                                 {"key": "fluent", "question": "Which reads most naturally?"}])
+    page.goto(f"{live_server.url}/r/{study.slug}/?invite=pc")
+    page.get_by_role("button", name="I agree, start").click()
+    page.wait_for_function("document.querySelector('form[data-ranking-form]').dataset.rankingReady !== undefined")
+    blocks = page.locator("[data-ranking-block]")
+    expect(blocks).to_have_count(2)
+    expect(page.get_by_role("group", name="1. Which matches the motion?")).to_be_visible()
+    # The keyboard moves a caption in the first question's list only; its field follows.
+    first = blocks.nth(0).locator("li[data-index]").first
+    first.focus()
+    page.keyboard.press("Space")
+    page.keyboard.press("ArrowDown")
+    page.keyboard.press("Space")
+    expect(blocks.nth(0).locator("input[name=ranking-matches]")).to_have_value("1,0,2")
+    expect(blocks.nth(1).locator("input[name=ranking-fluent]")).to_have_value("")
+    blocks.nth(1).locator("input[name=ranking-fluent]").fill("2 1 0")
+    expect(blocks.nth(1).locator("li[data-index]").first).to_have_attribute("data-index", "2")
+    shot(page, "protocol_ranking_two_questions")
+    task = current_task(page)
+    submit(page)
+    expect(page.get_by_text("Your completion code", exact=False)).to_be_visible()
+    task.refresh_from_db()
+    assert task.answer == {"matches": [1, 0, 2], "fluent": [2, 1, 0]} and task.ranking == [1, 0, 2]

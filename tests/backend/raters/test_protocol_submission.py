@@ -178,3 +178,21 @@ def test_review_and_progress_pages_show_the_answers_in_words(rc):
         {"question": "Which looks natural?", "counts": [{"answer": "picked A", "n": 0}, {"answer": "picked B", "n": 0},
                                                      {"answer": "about the same", "n": 0}, {"answer": "both bad", "n": 1}]}]
     assert "Accepted answers" in rc.get(f"/studies/{study.slug}/progress/").content.decode()
+
+
+def test_per_criterion_ranking_asks_one_ranking_per_question():
+    study = live_study(n_candidates=3, criteria=TWO)
+    c = rater(study)
+    task = next_task(c, study)
+    page = c.get(f"/r/{study.slug}/task/{task.pk}/").content.decode()
+    assert page.count("data-ranking-block") == 2
+    assert 'name="ranking-matches-text"' in page and 'name="ranking-natural"' in page and 'name="ranking"' not in page
+    response = post(c, task, {"ranking-matches-text": "2,1,0", "ranking-natural": "0,0,1"})
+    page = html.unescape(response.content.decode())
+    assert response.status_code == 400 and "“Which looks natural?”: 0 is listed twice." in page
+    assert 'value="2,1,0"' in page  # the other ranking is kept
+    post(c, task, {"ranking-matches-text": "2,1,0", "ranking-natural": "0,2,1"})
+    task.refresh_from_db()
+    assert task.answer == {"matches-text": [2, 1, 0], "natural": [0, 2, 1]}
+    # Every reader of rankings keeps working: Task.ranking is the first question's.
+    assert task.ranking == [2, 1, 0] and task.ranked_candidates == [task.shown_order[k] for k in (2, 1, 0)]

@@ -32,7 +32,6 @@ def test_a_form_without_the_protocol_keeps_the_ranking(rc):
 
 
 @pytest.mark.parametrize("overrides, field, message", [
-    ({"protocol": "ranking", "criteria": "a: One?\nb: Two?"}, "criteria", "asked with the pairwise or best-of-N protocol"),
     ({"protocol": "pairwise", "criteria": "Only one?"}, "criteria", "leave the criteria empty, or name two or more"),
     ({"protocol": "pairwise", "criteria": "a: One?\na: Two?"}, "criteria", "'a' is used twice"),
     ({"protocol": "pairwise", "shown_per_task": 3}, "shown_per_task", "Only best of N shows a chosen number"),
@@ -74,10 +73,10 @@ def test_publish_refuses_items_with_too_few_distinct_candidates(make_study):
                for p in publishing.structure_problems(study))
 
 
-def test_a_ranking_cannot_carry_named_questions(make_study):
-    study = make_study(criteria=[{"key": "a", "question": "A?"}, {"key": "b", "question": "B?"}])
+def test_a_ranking_may_ask_named_questions(make_study):
+    study = make_study(criteria=[{"key": "a", "question": "A?"}, {"key": "b", "question": "B?"}], items_per_assignment=1)
     fill(study, n_items=1)
-    assert any("named questions (per-criterion)" in p for p in publishing.structure_problems(study))
+    assert publishing.structure_problems(study) == []
 
 
 def test_a_pairwise_twin_copies_items_and_candidates(rc, make_study):
