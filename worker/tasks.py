@@ -13,7 +13,13 @@ def ping() -> str:
     return "pong"
 
 
-@app.task(name="worker.render_preview", bind=True)
+class MissingClip(FileNotFoundError):
+    """The clip a render message names is not in this worker's media storage: the clip was deleted since, or the
+    message came from another installation on the same Redis (give each its own MOTIONEVAL_INSTALLATION)."""
+
+
+# throws: an expected failure, logged in one line without a traceback; the backend records its message.
+@app.task(name="worker.render_preview", bind=True, throws=(MissingClip,))
 def render_preview(self, joints_path: str, skeleton: str, out_prefix: str, formats=("mp4", "gif", "png"),
                    size: int = 480) -> list[str]:
     """Render a clip's previews. Paths are media-storage names (or absolute paths); the written files
@@ -26,6 +32,9 @@ def render_preview(self, joints_path: str, skeleton: str, out_prefix: str, forma
 
     src = resolve_media_path(joints_path)
     prefix = resolve_media_path(out_prefix)
+    if not Path(src).is_file():
+        raise MissingClip(f"The clip file {joints_path} is not in this worker's media storage ({src}); it was "
+                          "deleted, or the request came from another installation sharing this Redis.")
     joints = np.load(src, allow_pickle=False)
     last = [0.0]
 

@@ -43,6 +43,14 @@ def test_bad_clip_is_a_clear_failure(models_worker, tmp_path):
         result.get(timeout=60)
 
 
+def test_a_clip_missing_from_media_storage_is_a_clear_failure(models_worker, tmp_path):
+    """A stale message (its clip deleted, or sent by another installation on the same Redis) fails in words."""
+    result = models_worker.send_task("worker.render_preview", args=["clips/gone.npy", "humanml3d", "previews/gone"],
+                                     queue="render")
+    with pytest.raises(FileNotFoundError, match="not in this worker's media storage"):
+        result.get(timeout=60)
+
+
 @pytest.mark.django_db(transaction=True)
 def test_backend_request_preview_by_task_name(models_worker, redis_url, settings):
     """backend.studies.previews sends the task by name, on the render queue, with media-storage names; the
