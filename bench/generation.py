@@ -192,7 +192,7 @@ def bench_t2mgpt(n: int, k: int, rng, rate: float) -> list:
 # --- motion → text ----------------------------------------------------------------------------------------
 
 def m2t_batched(m2t, tokens, cached=True):
-    return decoding.captions(m2t, tokens, method="beam", beam_size=2, max_len=30, cached=cached)  # 64 a batch
+    return decoding.captions(m2t, tokens, method="beam", beam_size=2, max_len=30, cached=cached)  # 128 a batch
 
 
 def m2t_one_at_a_time(m2t, tokens, cached=True):
@@ -221,9 +221,17 @@ def main() -> None:
     ap.add_argument("--official-subset", type=int, default=None,
                     help="clips for the official-style (uncached, one at a time) caption run, scaled up to n "
                          "(default n/10, at least 10)")
+    ap.add_argument("--single-subset", type=int, default=None,
+                    help="samples / clips for the one-at-a-time runs with our code, scaled up to n (default n)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="torch threads for every run, baselines included (default torch's: one per core); on "
+                         "a box busy with other work 1 thread is steadier, 2 threads can be several times slower")
     args = ap.parse_args()
     n = args.n or (40 if args.quick else 300)
     subset = args.official_subset or max(10, n // 10)
+    single = min(args.single_subset or n, n)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     torch.set_grad_enabled(False)
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
@@ -260,7 +268,8 @@ def main() -> None:
     motions, t_batch = timed(lambda: t2m_batched(t2m, vq, mean, std, embs, lens))
     n_frames = sum(len(m) for m in motions)
     f_t2m = flops(lambda: t2m_batched(t2m, vq, mean, std, embs, lens))
-    _, t_single = timed(lambda: t2m_one_at_a_time(t2m, vq, mean, std, embs, lens))
+    _, t_single = timed(lambda: t2m_one_at_a_time(t2m, vq, mean, std, embs[:single], lens[:single]))
+    t_single *= n / single
     k = max(10, n // 10)
     _, t_off = timed(lambda: t2m_official_style(t2m, vq, mean, std, embs[:k], lens[:k]))
     t_off *= n / k
@@ -268,7 +277,7 @@ def main() -> None:
     print(f"text→motion: {n} samples, {n_frames} frames ({n_frames / n:.0f} per sample), "
           f"{f_t2m / 1e12:.2f} TFLOP ({f_t2m / n / 1e9:.2f} GFLOP per sample)")
     report("t2m batched", t_batch, f_t2m, f_t2m)
-    report("t2m one at a time", t_single, f_t2m, f_t2m, t_batch)
+    report(f"t2m one at a time (measured on {single}, ×{n / single:g})", t_single, f_t2m, f_t2m, t_batch)
     report(f"t2m official-style one at a time (measured on {k}, ×{n / k:g})", t_off, f_off, f_t2m, t_batch)
 
     # motion → text
@@ -277,7 +286,8 @@ def main() -> None:
     f_cached = flops(lambda: m2t_batched(m2t, tokens))
     _, t_uncached = timed(lambda: m2t_batched(m2t, tokens, cached=False))
     f_uncached = flops(lambda: m2t_batched(m2t, tokens, cached=False))
-    _, t_cached_single = timed(lambda: m2t_one_at_a_time(m2t, tokens))
+    _, t_cached_single = timed(lambda: m2t_one_at_a_time(m2t, tokens[:single]))
+    t_cached_single *= n / single
     _, t_official = timed(lambda: m2t_one_at_a_time(m2t, tokens[:subset], cached=False))
     t_official *= n / subset
     words = sum(len(c) for c in caps)
@@ -285,7 +295,8 @@ def main() -> None:
           f"{f_cached / 1e12:.2f} TFLOP with the cache, {f_uncached / 1e12:.2f} TFLOP re-decoding the prefix")
     report("m2t batched, cached", t_cached, f_cached, f_cached)
     report("m2t batched, uncached", t_uncached, f_uncached, f_cached, t_cached)
-    report("m2t one at a time, cached", t_cached_single, f_cached, f_cached, t_cached)
+    report(f"m2t one at a time, cached (measured on {single}, ×{n / single:g})", t_cached_single, f_cached, f_cached,
+           t_cached)
     report(f"m2t one at a time, uncached = official (measured on {subset}, ×{n / subset:g})", t_official,
            f_uncached, f_cached, t_cached)
 
@@ -295,6 +306,9 @@ def main() -> None:
           f"cached vs uncached beam search {t_uncached / t_cached:.1f}× batched, "
           f"{t_official / t_cached_single:.1f}× one at a time (≥ 5), "
           f"t2m {n} samples at {t2m_limit:.1f}× the FLOP limit (≤ 3)")
+    print(f"issue 23: against the official loop, motion→text {t_official / t_cached:.1f}× (≥ 30), text→motion "
+          f"{t_off / t_batch:.1f}× (≥ 15); achieved {f_cached / t_cached / 1e9:.0f} / {f_t2m / t_batch / 1e9:.0f} "
+          f"GFLOP/s against the {rate:.0f} GFLOP/s matmul rate ({torch.get_num_threads()} threads)")
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
 
 

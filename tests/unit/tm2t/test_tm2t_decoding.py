@@ -330,3 +330,72 @@ def test_t2m_low_temperature_approaches_argmax_and_top_k_one_is_greedy():
     assert top1 == greedy == cold
     with pytest.raises(ValueError, match="temperature"):
         decoding.motion_tokens(m, embs, lens, temperature=0)
+
+
+# --- the step-decoding states' buffers and precomputed tables -------------------------------------------------
+
+@torch.no_grad()
+def test_cached_step_past_the_first_buffer_capacity_matches_teacher_forcing():
+    """The self-attention buffers start at 32 positions and double: 45 steps cross the boundary."""
+    m = _tiny_m2t()
+    src = decoding.motion_source(TOKENS, m.cfg.n_codes, "cpu")
+    words = torch.randint(3, 24, (len(TOKENS), 45))
+    words[:, 0] = 0
+    assert (_step_logits(m, m.start(src), words) - m(src, words)).abs().max() < 1e-5
+
+
+@torch.no_grad()
+def test_a_state_handed_on_by_select_cannot_be_stepped():
+    m = _tiny_m2t()
+    state = m.start(decoding.motion_source(TOKENS[:2], m.cfg.n_codes, "cpu"))
+    m.step(torch.zeros(2, dtype=torch.long), state)
+    kept = state.select(torch.tensor([1]))
+    with pytest.raises(RuntimeError, match="handed on"):
+        m.step(torch.zeros(2, dtype=torch.long), state)
+    assert m.step(torch.zeros(1, dtype=torch.long), kept).shape == (1, m.cfg.trg_vocab)
+
+
+@torch.no_grad()
+def test_encoder_run_in_groups_gives_the_memory_of_one_batch():
+    m = _tiny_m2t()
+    src = decoding.motion_source(sorted(TOKENS, key=len, reverse=True), m.cfg.n_codes, "cpu")
+    words = torch.randint(3, 24, (len(TOKENS), 6))
+    words[:, 0] = 0
+    grouped = _step_logits(m, m.start(src, encode_batch=2), words)
+    assert (grouped - _step_logits(m, m.start(src, encode_batch=len(TOKENS)), words)).abs().max() < 1e-5
+
+
+def _t2m_official_step(dec, tokens, hidden, keys, values, mask):
+    """The decoder step as the official code writes it: W_q on the hidden state, the token embedding
+    concatenated with the attention output before att_linear."""
+    att = dec.att_layer.attend(hidden[-1], keys, values, mask)
+    h = dec.att_linear(torch.cat([att, dec.input_emb(tokens)], -1))
+    for j, cell in enumerate(dec.gru):
+        h = hidden[j] = cell(h, hidden[j])
+    return dec.trg_word_prj(h)
+
+
+def test_t2m_step_with_folded_query_and_token_table_matches_the_official_step():
+    m = _tiny_t2m(3)
+    dec = m.motion_decoder_step
+    embs, lens = torch.randn(4, 22, 300), torch.tensor([22, 5, 9, 3])
+    tokens = torch.randint(0, 32, (4, 8))
+    with torch.no_grad():
+        enc_seq, _ = m.text_encoder(embs, lens)
+        state = m.start(embs, lens)
+        hidden = [h.clone() for h in state.hidden]
+        keys, values = dec.att_layer.W_k(enc_seq), dec.att_layer.W_v(enc_seq)
+        mask = state.mask
+        for t in range(tokens.shape[1]):
+            ours = m.step(tokens[:, t], state)
+            ref = _t2m_official_step(dec, tokens[:, t], hidden, keys, values, mask)
+            assert (ours - ref).abs().max() < 1e-5
+        # new weights (a checkpoint loaded into the same model) replace the table made for the old ones
+        fresh = _tiny_t2m(4)
+        m.load_state_dict(fresh.state_dict())
+        a = m.step(tokens[:, 0], m.start(embs, lens))
+        b = fresh.step(tokens[:, 0], fresh.start(embs, lens))
+    assert (a - b).abs().max() < 1e-5
+    # with gradients on (training) the step is the plain computation and gives the same logits
+    state = m.start(embs, lens)
+    assert (m.step(tokens[:, 0], state).detach() - a).abs().max() < 1e-5
