@@ -1,6 +1,6 @@
 """Player benchmark in headless Chromium (WebGL on SwiftShader, no GPU), plus the clip-size figures.
 
-    .venv/bin/python bench/player.py [--seconds 6] [--repeat N] [--baseline-rev REV | --compare-bundle DIR]
+    .venv/bin/python bench/player.py [--seconds 6] [--repeat N] [--parts] [--baseline-rev REV | --compare-bundle DIR]
 
 Needs the built bundle (npm run build). Prints the achieved display rate (rAF ticks/s) and drawn
 frames/s for 1 player and for a 6-player synchronised grid, as ratios against a blank page's rAF rate
@@ -11,6 +11,8 @@ drawn frame, which depends far less on what else the machine runs than the frame
 `--baseline-rev REV` builds the frontend as it was at a git revision (into a temporary folder, with this
 checkout's node_modules) and measures it in the same run, interleaved, so the two are compared under the
 same load, with the ratios printed; `--compare-bundle DIR` does the same with a build already made.
+`--parts` adds where the drawing time goes: each part of the views (floor, grid, figure, shadow) drawn
+alone and timed to the GPU's finish, in the page.
 """
 import argparse
 import gzip
@@ -74,7 +76,39 @@ def browser_cpu_s() -> float:
     return total
 
 
-def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) -> dict:
+# Where a frame's draw time goes: each part of every view drawn alone (lights kept), timed from draw() to a
+# one-pixel readPixels, which waits for the GPU process (SwiftShader) to finish; medians of 25, interleaved.
+# The part names cover this build and the instanced-mesh builds before it.
+PARTS_JS = """() => {
+  const c = (window.motionEvalHooks?.players ?? window.__motionPlayers)[0].controller;
+  c.pause();
+  const views = c.surface.views, gl = c.surface.renderer.getContext(), px = new Uint8Array(4);
+  const figure = (v) => v.figure ? [v.figure.mesh] : [v.joints, v.boneMesh];
+  const shadow = (v) => [v.shadow ? v.shadow.mesh : v.blobs];
+  const parts = {
+    floor: (v, o) => o.isMesh && !o.isInstancedMesh && !figure(v).includes(o) && !shadow(v).includes(o),
+    grid: (v, o) => !!o.isLineSegments, figure: (v, o) => figure(v).includes(o), shadow: (v, o) => shadow(v).includes(o),
+  };
+  const shown = views.map((v) => v.scene.children.map((o) => o.visible));
+  const only = (names) => views.forEach((v, i) => v.scene.children.forEach((o, j) => {
+    o.visible = names === null ? shown[i][j] : o.isLight || o.type === "Object3D" || names.some((n) => parts[n](v, o));
+  }));
+  const configs = { all: null, "clear only": [], ...Object.fromEntries(Object.keys(parts).map((n) => [n, [n]])) };
+  const times = Object.fromEntries(Object.keys(configs).map((k) => [k, []]));
+  for (let rep = 0; rep < 25; rep++) for (const [name, names] of Object.entries(configs)) {
+    only(names);
+    c.surface.draw(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    const t0 = performance.now();
+    c.surface.draw(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    times[name].push(performance.now() - t0);
+  }
+  only(null);
+  const median = (a) => a.sort((x, y) => x - y)[a.length >> 1];
+  return Object.fromEntries(Object.entries(times).map(([k, a]) => [k, median(a)]));
+}"""
+
+
+def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD, parts: bool = False) -> dict:
     clip = clip_format.encode(walking_figure("humanml3d", 2000, speed=0.6), "humanml3d", 20)
     browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
     try:
@@ -110,6 +144,8 @@ def measure(pw, body: str, seconds: float, n_players: int, build: Path = BUILD) 
         }""", seconds)
         cpu = browser_cpu_s() - cpu0
         frames = result["drawn_per_s"] * seconds or result["raf_per_s"] * seconds
+        if parts and n_players:
+            result["parts_ms"] = page.evaluate(PARTS_JS)
         return {**result, "load": load_before, "cpu_ms_per_frame": 1000 * cpu / max(frames, 1)}
     finally:
         browser.close()
@@ -121,6 +157,7 @@ def main() -> None:
     ap.add_argument("--compare-bundle", help="a folder holding another build's rater.js, measured in the same run")
     ap.add_argument("--baseline-rev", help="build the frontend at this git revision and measure it in the same run")
     ap.add_argument("--repeat", type=int, default=1, help="measure each build this many times")
+    ap.add_argument("--parts", action="store_true", help="also time each part of a frame's drawing in the page")
     args = ap.parse_args()
     s = sizes()
     print("clip size, 196-frame HumanML3D clip (22 joints):")
@@ -144,8 +181,8 @@ def main() -> None:
         blank = measure(pw, "<p>blank</p>", args.seconds, 0)
         for _ in range(args.repeat):
             for label, build in builds:  # interleaved, so both see the same load
-                runs.setdefault(label, []).append((measure(pw, one, args.seconds, 1, build),
-                                                   measure(pw, grid, args.seconds, 6, build)))
+                runs.setdefault(label, []).append((measure(pw, one, args.seconds, 1, build, args.parts),
+                                                   measure(pw, grid, args.seconds, 6, build, args.parts)))
     base = blank["raf_per_s"]
     print(f"headless Chromium, SwiftShader WebGL, {args.seconds:g} s each; baseline: blank page rAF {base:.1f}/s "
           f"(CPU {blank['cpu_ms_per_frame']:.1f} ms per rAF tick, load average {blank['load']:.1f})")
@@ -157,6 +194,8 @@ def main() -> None:
                       f"drawn {r['drawn_per_s']:5.1f} frames/s, clock {r['clip_frames_per_s']:5.2f} clip frames/s "
                       f"(target 20), spread {r['spread']} frame(s), CPU {r['cpu_ms_per_frame']:4.1f} ms/frame, "
                       f"load average {r['load']:.1f}")
+                if "parts_ms" in r:
+                    print("    draw + GPU sync, ms (median): " + ", ".join(f"{k} {v:.1f}" for k, v in r["parts_ms"].items()))
     if len(runs) == 2:
         (_, mine), (label, theirs) = runs.items()
         for k, name in enumerate(("1 player", "6 synced players")):

@@ -26,9 +26,25 @@ function repeatedIndex(t, copies, into, at, vertexBase) {
   }
 }
 
+/** Lambert shading of one vertex: the linear RGB a unit normal (nx, ny, nz) reflects of albedo 1 under a
+ * hemisphere light and a directional light, as three.js's MeshLambertMaterial computes it per pixel. */
+export function lambertAt(nx, ny, nz, light, out) {
+  const w = 0.5 * ny + 0.5; // the hemisphere's sky weight
+  const d = Math.max(0, nx * light.dir[0] + ny * light.dir[1] + nz * light.dir[2]) * light.sun;
+  for (let c = 0; c < 3; c++) {
+    out[c] = ((light.ground[c] + (light.sky[c] - light.ground[c]) * w) * light.hemisphere + light.sunColour[c] * d) / Math.PI;
+  }
+  return out;
+}
+
 export class FigureMesh {
-  /** `bones`: [[a, b, side], …]; `colourOf(side)`: a THREE.Color; `sides[j]`: joint j's side. */
-  constructor({ nJoints, bones, sides, colourOf, sphere, cylinder, material, jointRadius, boneRadius }) {
+  /** `bones`: [[a, b, side], …]; `colourOf(side)`: a THREE.Color; `sides[j]`: joint j's side. With `light`
+   * ({sky, ground, sunColour: linear RGB arrays, hemisphere, sun: intensities, dir: unit vector towards the
+   * sun}) the mesh shades its own vertices (Gouraud) for an unlit material: a software renderer then pays
+   * for lighting per vertex, not per pixel; without it the material lights the vertex colours. */
+  constructor({ nJoints, bones, sides, colourOf, sphere, cylinder, material, jointRadius, boneRadius, light = null }) {
+    this.light = light;
+    this.shade = [0, 0, 0];
     this.nJ = nJoints;
     this.bones = bones;
     this.jr = jointRadius;
@@ -56,7 +72,10 @@ export class FigureMesh {
     this.normal = new THREE.BufferAttribute(new Float32Array(nV * 3), 3).setUsage(THREE.DynamicDrawUsage);
     geometry.setAttribute("position", this.position);
     geometry.setAttribute("normal", this.normal);
-    geometry.setAttribute("color", new THREE.BufferAttribute(colour, 3));
+    this.albedo = colour;
+    this.colour = new THREE.BufferAttribute(light ? new Float32Array(nV * 3) : colour, 3);
+    if (light) this.colour.setUsage(THREE.DynamicDrawUsage);
+    geometry.setAttribute("color", this.colour);
     geometry.setIndex(new THREE.BufferAttribute(index, 1));
     this.mesh = new THREE.Mesh(geometry, material);
     this.mesh.frustumCulled = false; // the pose moves every frame; the camera always frames it
@@ -108,6 +127,22 @@ export class FigureMesh {
     }
     this.position.needsUpdate = true;
     this.normal.needsUpdate = true;
+    if (this.light) this.shadeVertices();
+  }
+
+  /** Vertex colour = albedo x Lambert shading at the vertex's normal (the lights are fixed in the world). */
+  shadeVertices() {
+    const N = this.normal.array;
+    const A = this.albedo;
+    const C = this.colour.array;
+    const s = this.shade;
+    for (let i = 0; i < N.length; i += 3) {
+      lambertAt(N[i], N[i + 1], N[i + 2], this.light, s);
+      C[i] = A[i] * s[0];
+      C[i + 1] = A[i + 1] * s[1];
+      C[i + 2] = A[i + 2] * s[2];
+    }
+    this.colour.needsUpdate = true;
   }
 
   /** Centre of joint j as drawn (read back from the vertex buffer, for tests). */

@@ -182,6 +182,17 @@ export function useFastSrgbOutput(chunks = THREE.ShaderChunk) {
   return true;
 }
 
+// The scene's two lights; the sun keeps this offset from the camera's target, so its direction is fixed.
+const LIGHT = { sky: 0xffffff, ground: 0x8a8f99, sunColour: 0xffffff, hemisphere: 1.6, sun: 1.8, sunOffset: [3, 8, 4] };
+
+/** LIGHT in the form figure.js shades vertices with: linear RGB, the unit direction towards the sun. */
+function vertexLight() {
+  const rgb = (hex) => new THREE.Color(hex).toArray();
+  const dir = new THREE.Vector3(...LIGHT.sunOffset).normalize().toArray();
+  return { sky: rgb(LIGHT.sky), ground: rgb(LIGHT.ground), sunColour: rgb(LIGHT.sunColour),
+    hemisphere: LIGHT.hemisphere, sun: LIGHT.sun, dir };
+}
+
 let parts = null;
 /** Geometry and materials every view shares (one copy on the GPU however many players a page has). */
 function sharedParts() {
@@ -189,10 +200,12 @@ function sharedParts() {
   const soft = gpuInfo().software; // fewer triangles and cheaper shading where the CPU rasterises them
   if (soft) useFastSrgbOutput();
   parts = {
-    // Lambert (diffuse only) where the CPU shades each pixel: the physically based material's specular
-    // term cost a software renderer twice as much for a highlight these matte capsules barely show.
-    material: soft ? new THREE.MeshLambertMaterial({ vertexColors: true })
+    // Where the CPU shades each pixel, the figure is Lambert-shaded per vertex by figure.js under an unlit
+    // material: the physically based material's per-pixel lighting cost a software renderer twice what
+    // the unlit figure does, for a highlight these matte capsules barely show.
+    material: soft ? new THREE.MeshBasicMaterial({ vertexColors: true })
       : new THREE.MeshStandardMaterial({ roughness: 0.55, metalness: 0.05, vertexColors: true }),
+    light: soft ? vertexLight() : null,
     // a software renderer's time goes with the triangle count: a joint is 5-10 pixels across there
     sphere: new THREE.SphereGeometry(1, soft ? 8 : 16, soft ? 6 : 12),
     // open ended: the joint spheres, wider than the bones, cover the ends
@@ -237,8 +250,8 @@ export class SkeletonView {
 
   _buildScene(clip) {
     const s = this.scene;
-    s.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 1.6));
-    const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+    s.add(new THREE.HemisphereLight(LIGHT.sky, LIGHT.ground, LIGHT.hemisphere));
+    const sun = new THREE.DirectionalLight(LIGHT.sunColour, LIGHT.sun);
     this.sun = sun;
     s.add(sun, sun.target);
 
@@ -250,12 +263,12 @@ export class SkeletonView {
     grid.position.set(cx, this.floor + 0.001, cz);
     s.add(grid);
 
-    const { material, sphere, cylinder, blobMat } = sharedParts();
+    const { material, sphere, cylinder, blobMat, light } = sharedParts();
     this.bones = bonesFor(clip.skeleton, this.nJ);
     this.figure = new FigureMesh({
       nJoints: this.nJ, bones: this.bones, sides: sidesFor(clip.skeleton, this.nJ),
       colourOf: (side) => new THREE.Color(STYLE[side] ?? STYLE.centre),
-      sphere, cylinder, material, jointRadius: STYLE.joint_radius, boneRadius: STYLE.bone_radius,
+      sphere, cylinder, material, jointRadius: STYLE.joint_radius, boneRadius: STYLE.bone_radius, light,
     });
     this.shadow = new ShadowMesh(this.nJ, this.floor, blobMat);
     s.add(this.figure.mesh, this.shadow.mesh);
@@ -320,7 +333,7 @@ export class SkeletonView {
     this.camera.near = Math.max(0.02, dist / 100);
     this.camera.far = dist * 10 + 50;
     this.camera.updateProjectionMatrix();
-    this.sun.position.set(target.x + 3, target.y + 8, target.z + 4);
+    this.sun.position.set(target.x + LIGHT.sunOffset[0], target.y + LIGHT.sunOffset[1], target.z + LIGHT.sunOffset[2]);
     this.sun.target.position.copy(target);
     this.trace.visible = v.trace;
   }

@@ -1,6 +1,6 @@
 import { describe, it, expect } from "vitest";
 import * as THREE from "three";
-import { FigureMesh, ShadowMesh } from "../src/figure.js";
+import { FigureMesh, ShadowMesh, lambertAt } from "../src/figure.js";
 import { useFastSrgbOutput } from "../src/view.js";
 
 const POSE = new Float32Array([0, 1, 0, 0.3, 0.5, 0.1, -0.2, 0.2, 0.4, /* frame 1 */ 1, 1, 1, 1.3, 0.5, 1.1, 0.8, 0.2, 1.4]);
@@ -105,5 +105,40 @@ describe("useFastSrgbOutput", () => {
     expect(oetf).not.toMatch(/pow/);
     expect(oetf).toMatch(/sqrt/);
     expect(chunks.colorspace_pars_fragment).toMatch(/sRGBTransferEOTF/); // the rest of the chunk stays
+  });
+});
+
+describe("lambertAt (the figure's per-vertex shading on software renderers)", () => {
+  const light = { sky: [1, 1, 1], ground: [0.2, 0.3, 0.4], sunColour: [1, 0.9, 0.8], hemisphere: 1.6, sun: 1.8, dir: [0, 0.6, 0.8] };
+
+  it("adds the sky and the sun for a normal facing the sun, as three.js's Lambert does", () => {
+    const out = lambertAt(0, 0.6, 0.8, light, [0, 0, 0]);
+    const w = 0.5 * 0.6 + 0.5;
+    for (let c = 0; c < 3; c++) {
+      const hemi = (light.ground[c] + (light.sky[c] - light.ground[c]) * w) * 1.6;
+      expect(out[c]).toBeCloseTo((hemi + light.sunColour[c] * 1.8) / Math.PI, 9);
+    }
+  });
+
+  it("gives a downward normal only the hemisphere's ground colour, never negative sun", () => {
+    const out = lambertAt(0, -1, 0, light, [0, 0, 0]);
+    for (let c = 0; c < 3; c++) expect(out[c]).toBeCloseTo((light.ground[c] * 1.6) / Math.PI, 9);
+  });
+
+  it("colours each vertex albedo x shading when the figure is given the lights", () => {
+    const f = new FigureMesh({
+      nJoints: 3, bones: BONES, sides: ["centre", "left", "right"], colourOf: () => new THREE.Color(0.5, 0.25, 1),
+      sphere: new THREE.SphereGeometry(1, 8, 6), cylinder: new THREE.CylinderGeometry(1, 1, 1, 8, 1, true),
+      material: new THREE.MeshBasicMaterial(), jointRadius: 0.03, boneRadius: 0.02, light,
+    });
+    f.setPose(POSE, 0);
+    const C = f.colour.array;
+    const N = f.normal.array;
+    for (const i of [0, 30, f.boneBase * 3 + 6]) {
+      const s = lambertAt(N[i], N[i + 1], N[i + 2], light, [0, 0, 0]);
+      expect(C[i]).toBeCloseTo(0.5 * s[0], 6);
+      expect(C[i + 1]).toBeCloseTo(0.25 * s[1], 6);
+      expect(C[i + 2]).toBeCloseTo(1 * s[2], 6);
+    }
   });
 });
