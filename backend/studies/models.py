@@ -163,6 +163,9 @@ class Study(models.Model):
         PAIRWISE = "pairwise", "Pairwise (A or B, about the same, both bad)"
         BEST_OF_N = "best_of_n", "Best of N (choose one of 2–4, all good, all bad)"
 
+    # The protocols' short names in running text ("a best-of-N twin", "asks with the pairwise protocol").
+    PROTOCOL_NAMES = {Protocol.RANKING: "ranking", Protocol.PAIRWISE: "pairwise", Protocol.BEST_OF_N: "best-of-N"}
+
     protocol = models.CharField(max_length=20, choices=Protocol.choices, default=Protocol.RANKING)
     shown_per_task = models.PositiveSmallIntegerField(
         null=True, blank=True, validators=[MinValueValidator(2), MaxValueValidator(4)],
@@ -206,6 +209,10 @@ class Study(models.Model):
 
     def __str__(self):
         return self.title
+
+    @property
+    def protocol_name(self) -> str:
+        return self.PROTOCOL_NAMES[self.protocol]
 
     @property
     def is_editable(self) -> bool:

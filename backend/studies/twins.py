@@ -33,10 +33,10 @@ def make_twin(study: Study, protocol: str, owner) -> Study:
     if protocol not in Study.Protocol.values:
         raise TwinRefused(f"“{protocol}” is not a protocol; choose one of {', '.join(Study.Protocol.values)}.")
     if protocol == study.protocol:
-        raise TwinRefused(f"This study already asks with the {study.get_protocol_display().split(' (')[0].lower()} "
+        raise TwinRefused(f"This study already asks with the {study.protocol_name} "
                           "protocol: a twin compares two different protocols.")
     fields = {f.attname: getattr(study, f.attname) for f in Study._meta.concrete_fields if f.name not in NOT_COPIED}
-    label = Study.Protocol(protocol).label.split(" (")[0].lower()
+    label = Study.PROTOCOL_NAMES[protocol]
     twin = Study.objects.create(
         **fields, slug=twin_slug(study, protocol), title=f"{study.title} ({label})"[:200], owner=owner,
         protocol=protocol, compare_with=study,

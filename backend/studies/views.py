@@ -102,7 +102,7 @@ def study_detail(request, study):
                                                      .values_list("role", flat=True).first()),
         "shares": study.shares.select_related("user") if is_owner else [],
         "roles": StudyShare.Role.choices,
-        "protocol_choices": [(value, label.split(" (")[0].lower()) for value, label in Study.Protocol.choices],
+        "protocol_choices": list(Study.PROTOCOL_NAMES.items()),
         "preview_url": f"/r/{study.slug}/?preview=1",
         "review_url": f"/studies/{study.slug}/work/",
         "results_url": f"/results/{study.slug}/",
@@ -194,7 +194,7 @@ def study_twin(request, study):
         messages.error(request, f"No twin was made: {exc}")
         return redirect("studies:detail", slug=study.slug)
     study_status.refresh_readiness(twin)
-    messages.success(request, f"Created “{twin.title}”, a {twin.get_protocol_display().split(' (')[0].lower()} twin "
+    messages.success(request, f"Created “{twin.title}”, a {twin.protocol_name} twin "
                               f"of “{study.title}” with the same {twin.items.count()} items and their candidates. "
                               "Check its settings, then publish it beside the original.")
     return redirect("studies:detail", slug=twin.slug)
