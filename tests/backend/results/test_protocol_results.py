@@ -200,6 +200,7 @@ def test_per_criterion_side_by_side_and_their_correlation(rc, researcher):
     make(researcher, "crit", "ranking", criteria=("text", "natural"), flip=("natural",), n_items=8, n_raters=6)
     html = _page(rc, "crit")
     assert 'id="criteria"' in html and "Which text?" in html and 'id="summary"' in html
+    assert 'id="protocol"' not in html and "below are for the first question, “Which text?”" in html
     summary = json.loads(rc.get("/results/crit/export/protocol_summary.json").content)
     pair = summary["comparison"]["pairs"][0]
     assert pair["tau"] == pytest.approx(-1.0) and pair["tau_ci"][1] < 0
