@@ -19,12 +19,22 @@ from backend.studies.models import Study
 from .aggregation.adaptive import overlap_scores
 
 
+def worth_rows(payload: dict) -> list[dict]:
+    """The per-system rows ({"system": index, "theta_ci": [lo, hi]}) of the study's own worth fit: the ranking's
+    Plackett–Luce summary, or for pairwise and best of N their first question's fit (backend/results/protocols.py)."""
+    proto = payload.get("protocol_results") or {}
+    if proto.get("choice"):
+        first = (proto.get("criteria") or [{}])[0].get("key")
+        return ((proto.get("by_criterion") or {}).get(first) or {}).get("systems") or []
+    return payload.get("summary") or []
+
+
 def system_intervals(payload: dict) -> dict[int, tuple[float, float]]:
     """{system id: (lo, hi)} of the fitted log-worths in a stored aggregation payload (systems without a
     finite interval are left out)."""
     meta = payload.get("systems_meta") or []
     out = {}
-    for row in payload.get("summary") or []:
+    for row in worth_rows(payload):
         j = row.get("system")
         lo, hi = (row.get("theta_ci") or [None, None])[:2]
         if j is None or j >= len(meta) or lo is None or hi is None:

@@ -2,7 +2,7 @@
 out the items and (pairwise, best of N) the candidate windows whose systems' intervals overlap most."""
 import pytest
 
-from backend.raters import adaptive, pool
+from backend.raters import adaptive, clock, pool
 from backend.raters.models import Task
 from backend.results import allocation
 from backend.results.tasks import refresh_allocation
@@ -108,3 +108,18 @@ def test_a_study_without_the_option_is_never_refitted():
     assert refresh_allocation(study.pk) == {"status": "off"}
     assert adaptive.refit_if_due(study) is False
     assert Item.objects.filter(study=study).count() == 1
+
+
+def test_a_pairwise_refit_scores_the_systems_from_its_own_fit(client, settings):
+    settings.RESULTS_BOOTSTRAP = 60
+    study = live_study(n_items=12, n_candidates=3, protocol=Study.Protocol.PAIRWISE, ratings_per_item=1,
+                       items_per_assignment=12, adaptive_allocation=True)
+    join(client, study)
+    for n in range(12):
+        task = next_task(client, study)
+        clock.advance(25)
+        client.post(f"/r/{study.slug}/task/{task.pk}/", {"choice-overall": str(n % 2), "events": ""})
+    assert Task.objects.filter(assignment__study=study, status=Task.Status.ACCEPTED).count() == 12
+    assert refresh_allocation(study.pk)["status"] == "done"
+    study.refresh_from_db()
+    assert len(study.allocation_scores["systems"]) == 3  # from the Davidson fit's intervals, not the ranking's
