@@ -34,7 +34,13 @@ export class Surface {
     this.canvas.className = "mp-surface";
     this.canvas.setAttribute("aria-hidden", "true"); // the stages carry the names; this only paints
     host.append(this.canvas);
-    this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, antialias: !gpuInfo().software, alpha: false });
+    // The context is made here: three.js asks for an alpha channel whatever its `alpha` option says.
+    const context = this.canvas.getContext("webgl2", {
+      alpha: false, depth: true, stencil: false, antialias: !gpuInfo().software, premultipliedAlpha: true,
+      preserveDrawingBuffer: false,
+    });
+    if (!context) throw new Error("no WebGL2 context for this canvas");
+    this.renderer = new THREE.WebGLRenderer({ canvas: this.canvas, context });
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     this.renderer.setScissorTest(true);
     this.backdrop = new THREE.Color(0xffffff);

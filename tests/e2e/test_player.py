@@ -212,6 +212,13 @@ def test_six_synchronised_players_stay_within_one_frame(site, screenshot):
     page = site.open(body, n=6)
     assert page.locator(".mp-scrub").count() == 1 and page.locator(".mp-view").count() == 6
     assert page.locator("canvas").count() == 1, "a grid draws every view with one WebGL context"
+    # that canvas is opaque and covers the six stages, not the control bar under them (surface.js)
+    box = page.locator(".mp-surface").bounding_box()
+    stages = [page.locator(".mp-view").nth(k).bounding_box() for k in range(6)]
+    assert abs(box["y"] - min(s["y"] for s in stages)) < 1
+    assert abs(box["y"] + box["height"] - max(s["y"] + s["height"] for s in stages)) < 1
+    assert box["y"] + box["height"] <= page.locator(".mp-controls").bounding_box()["y"] + 0.5
+    assert page.evaluate("document.querySelector('.mp-surface').getContext('webgl2').getContextAttributes().alpha") is False
     assert page.locator(".mp-label").all_inner_texts() == [str(k) for k in range(6)]
     samples = []
     start = time.time()
