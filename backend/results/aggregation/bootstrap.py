@@ -145,6 +145,21 @@ def _nanvar(x):
         return np.nanvar(x, axis=0)
 
 
+def two_way_correction(rep: np.ndarray, one_way: dict, centre) -> tuple[np.ndarray, np.ndarray]:
+    """Shrink pigeonhole replicates `rep` towards `centre` so their variance is the two-way moment estimate
+    V_raters + V_items − V_rows (never below the larger one-way variance, never above the pigeonhole one).
+    `one_way` holds the "raters", "items" and "rankings" replicates of the same statistic. Returns the
+    corrected replicates and the scale applied. Every protocol's bootstrap uses this one rule."""
+    v_pig = _nanvar(rep)
+    v_r, v_i, v_0 = (_nanvar(one_way[s]) for s in ("raters", "items", "rankings"))
+    v = np.maximum(v_r + v_i - v_0, np.maximum(v_r, v_i))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.sqrt(np.clip(np.where(v_pig > 0, v / v_pig, 1.0), 0.0, 1.0))
+    scale = np.where(np.isfinite(scale), scale, 1.0)
+    centre = np.asarray(centre, dtype=float)
+    return np.where(np.isfinite(centre), centre + scale * (rep - centre), rep), scale
+
+
 def cluster_bootstrap(data: RankingData, n_boot: int = 1000, scheme: str = "raters+items", seed: int = 0,
                       fit: pl.PLFit | None = None, level: float = 0.95, chunk: int = 100,
                       sparse_alpha: float = pl.DEFAULT_SPARSE_ALPHA, progress=None,
@@ -183,13 +198,5 @@ def cluster_bootstrap(data: RankingData, n_boot: int = 1000, scheme: str = "rate
                    for s in ("raters", "items", "rankings")}
         est = point_estimates(data, fit)
         for k, rep in res.replicates.items():
-            v_pig = _nanvar(rep)
-            v_r, v_i, v_0 = (_nanvar(one_way[s][k]) for s in ("raters", "items", "rankings"))
-            v = np.maximum(v_r + v_i - v_0, np.maximum(v_r, v_i))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                scale = np.sqrt(np.clip(np.where(v_pig > 0, v / v_pig, 1.0), 0.0, 1.0))
-            scale = np.where(np.isfinite(scale), scale, 1.0)
-            centre = est[k]
-            res.replicates[k] = np.where(np.isfinite(centre), centre + scale * (rep - centre), rep)
-            res.scale[k] = scale
+            res.replicates[k], res.scale[k] = two_way_correction(rep, {s: one_way[s][k] for s in one_way}, est[k])
     return res

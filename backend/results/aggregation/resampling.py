@@ -8,13 +8,12 @@ the larger one-way variance nor above the pigeonhole one), so every protocol's i
 """
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from .bootstrap import SCHEMES, percentile_ci, resample_weights
+from .bootstrap import SCHEMES, percentile_ci, resample_weights, two_way_correction
 
 
 @dataclass(frozen=True)
@@ -55,12 +54,6 @@ def _draw(u: Units, statistic: Statistic, B: int, scheme: str, rng, chunk: int) 
     return {k: np.concatenate(v, axis=0) for k, v in out.items()}
 
 
-def _nanvar(x):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanvar(x, axis=0)
-
-
 def replicates(u: Units, statistic: Statistic, point: dict, n_boot: int = 1000, scheme: str = "raters+items",
                seed: int = 0, chunk: int = 200, n_correction: int | None = None) -> dict:
     """{name: (n_boot, ...) replicates} of `statistic(weights (b, m)) -> {name: (b, ...)}`, NaN where a
@@ -80,14 +73,7 @@ def replicates(u: Units, statistic: Statistic, point: dict, n_boot: int = 1000, 
         return reps
     one_way = {s: _draw(u, statistic, n_corr, s, rng, chunk) for s in ("raters", "items", "rankings")}
     for k, rep in reps.items():
-        v_pig = _nanvar(rep)
-        v_r, v_i, v_0 = (_nanvar(one_way[s][k]) for s in ("raters", "items", "rankings"))
-        v = np.maximum(v_r + v_i - v_0, np.maximum(v_r, v_i))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.sqrt(np.clip(np.where(v_pig > 0, v / v_pig, 1.0), 0.0, 1.0))
-        scale = np.where(np.isfinite(scale), scale, 1.0)
-        centre = np.asarray(point[k], dtype=float)
-        reps[k] = np.where(np.isfinite(centre), centre + scale * (rep - centre), rep)
+        reps[k], _ = two_way_correction(rep, {s: one_way[s][k] for s in one_way}, point[k])
     return reps
 
 
