@@ -15,7 +15,7 @@ from django.test import Client
 from backend.generation import jobs
 from backend.studies import previews
 from backend.studies.models import MotionClip, System
-from tests.fixtures import tiny_models
+from tests.fixtures import accounts, tiny_models
 from tests.fixtures.clips import clip_joints
 from tests.fixtures.services import (
     database_url,
@@ -55,8 +55,7 @@ def stack(paths, settings, transactional_db, django_user_model):
                                            queues=q)
         procs["web"] = start_web_worker(url, database_url(connection), paths["media"], paths["logs"] / "web.log",
                                         previews=True)
-        yield {"url": url, "procs": procs, "researcher": django_user_model.objects.create_user(
-            "ada", password="pw-researcher-1", is_staff=True)}
+        yield {"url": url, "procs": procs, "researcher": accounts.researcher("ada")}
     finally:
         for p in procs.values():
             if p.poll() is None:

@@ -10,6 +10,7 @@ from backend.raters import clock, submission
 from backend.raters.models import Task
 from backend.studies.forms import StudyForm
 from backend.studies.models import Study
+from tests.fixtures import accounts
 from tests.fixtures.studies import live_study
 
 from .helpers import answer, gt_first, join, next_task
@@ -111,7 +112,7 @@ def test_the_task_page_field_skip_link_and_fetch_marker(client, django_user_mode
     assert page.index('id="rank-start"') < page.index('data-index="0"')
     assert "data-submit-fetch" in page
     # The researcher's preview posts the plain form (its view answers with pages).
-    staff = django_user_model.objects.create_user("r", password="pw", is_staff=True)
+    staff = accounts.researcher("r")
     Study.objects.filter(pk=study.pk).update(owner=staff)
     client.force_login(staff)
     assert "data-submit-fetch" not in client.get("/r/s1/preview/0/").content.decode()

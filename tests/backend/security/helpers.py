@@ -4,19 +4,14 @@ import hashlib
 from dataclasses import dataclass
 
 from django.apps import apps
-from django.contrib.auth import get_user_model
 
 from backend.raters.models import Task
 from backend.results.simulated import build_simulated_study
 from backend.studies.forms import StudyForm
 from backend.studies.models import Study
+from tests.fixtures import accounts
 
 TITLE = "Private gait study 7Q"
-
-
-def researcher_user(username: str, superuser: bool = False):
-    return get_user_model().objects.create_user(username, password="pw-" + username, is_staff=True,
-                                                is_superuser=superuser)
 
 
 @dataclass
@@ -31,7 +26,7 @@ class Victim:
 
 
 def make_victim() -> Victim:
-    owner, outsider = researcher_user("alice"), researcher_user("bob")
+    owner, outsider = accounts.researcher("alice"), accounts.researcher("bob")
     study = build_simulated_study(owner, slug="alice-private", n_items=4, raters_per_item=2, items_per_rater=2,
                              title=TITLE)
     task = Task.objects.filter(assignment__study=study, purpose=Task.Purpose.RATING).first() or \

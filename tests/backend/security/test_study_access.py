@@ -10,7 +10,8 @@ from django.urls import URLPattern, URLResolver, get_resolver, reverse
 
 from backend.studies.access import EDIT, OWN, VIEW
 from backend.studies.models import StudyShare
-from tests.backend.security.helpers import fingerprint, make_victim, researcher_user
+from tests.backend.security.helpers import fingerprint, make_victim
+from tests.fixtures import accounts
 
 pytestmark = [pytest.mark.django_db]
 
@@ -161,7 +162,7 @@ def test_an_outsider_cannot_open_or_change_any_study_url(client, victim, name):
 
 
 def test_superuser_sees_every_study(client, victim):
-    admin = researcher_user("root", superuser=True)
+    admin = accounts.researcher("root", superuser=True)
     client.force_login(admin)
     assert client.get(reverse("studies:detail", args=[victim.study.slug])).status_code == 200
     assert victim.study.title in client.get(reverse("studies:list")).content.decode()
@@ -175,7 +176,7 @@ def test_the_list_shows_own_and_shared_studies_only(client, victim):
 
 
 def test_a_new_study_belongs_to_its_creator(client):
-    user = researcher_user("carol")
+    user = accounts.researcher("carol")
     client.force_login(user)
     r = client.post(reverse("studies:create"), {"title": "Carol's study", "kind": "caption_ranking",
                                                 "candidates_per_item": 6, "ratings_per_item": 3,

@@ -38,8 +38,9 @@ from backend.raters.models import Assignment, Rater, Task
 from backend.results import service
 from backend.studies import previews
 from backend.studies.models import Study, StudyShare
-from tests.backend.security.helpers import fingerprint, make_victim, researcher_user
+from tests.backend.security.helpers import fingerprint, make_victim
 from tests.backend.security.test_study_access import EXTRA, POST_DATA, all_urls
+from tests.fixtures import accounts
 from tests.fixtures.clips import make_clip
 
 pytestmark = [pytest.mark.django_db, pytest.mark.slow]
@@ -164,7 +165,7 @@ def expected(key, caller, status):
 def world(settings, monkeypatch):
     settings.RATE_LIMITS_ENABLED = False
     v = make_victim()
-    v.viewer, v.editor = researcher_user("vera"), researcher_user("eddie")
+    v.viewer, v.editor = accounts.researcher("vera"), accounts.researcher("eddie")
     StudyShare.objects.create(study=v.study, user=v.viewer, role=StudyShare.Role.VIEWER)
     StudyShare.objects.create(study=v.study, user=v.editor, role=StudyShare.Role.EDITOR)
     items = list(v.study.items.filter(check_kind="").order_by("pk")[:2])

@@ -4,6 +4,7 @@ import json
 import pytest
 
 from backend.studies.models import Candidate, Item, System
+from tests.fixtures import accounts
 
 from .helpers import clip_record, confirm, problems, snapshot, upload
 
@@ -215,7 +216,7 @@ def test_forged_or_foreign_token(rc, cap, make_study, client, django_user_model)
     # Another study cannot use this preview, nor can another researcher's session.
     make_study(slug="other", kind="caption_ranking")
     rc.post("/studies/other/import/confirm/", {"token": token, "digest": r.context["digest"]})
-    other = django_user_model.objects.create_user("bob", password="x", is_staff=True)
+    other = accounts.researcher("bob")
     from django.test import Client
 
     c2 = Client()

@@ -8,6 +8,7 @@ from django.urls import reverse
 
 from backend.studies import clip_views, player_markup
 from backend.studies.models import MotionClip
+from tests.fixtures import accounts
 from worker.motion import clip_format
 from worker.render.synthetic import walking_figure
 
@@ -119,5 +120,5 @@ def test_requesting_a_render_needs_staff(client, django_user_model):
     r = client.post(reverse("clips:preview-render", args=[clip.uid]))
     assert r.status_code == 401 and r.json() == {"error": "login required"}
     # A researcher whose studies do not show the clip is told there is no such clip (access: docs/security.md).
-    client.force_login(django_user_model.objects.create_user("other", password="x", is_staff=True))
+    client.force_login(accounts.researcher("other"))
     assert client.post(reverse("clips:preview-render", args=[clip.uid])).status_code == 404
