@@ -440,7 +440,7 @@ def preference_records(study) -> list[dict]:
     captions = study.kind == study.Kind.CAPTION_RANKING
     keys = [c.key for c in answers.criteria(study)]
     tasks = (Task.objects.filter(assignment__study=study, purpose=Task.Purpose.RATING, status=Task.Status.ACCEPTED,
-                                 item__check_kind="").select_related("item__motion")
+                                 item__check_kind="").select_related("item__motion", "assignment")
              .order_by("assignment_id", "position", "id"))
 
     def content(c):

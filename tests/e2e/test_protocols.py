@@ -5,6 +5,9 @@ answers are stored and the results page loads.
 
 The server clock (backend.raters.clock) is moved on instead of sleeping through the minimum time.
 """
+import csv
+import io
+import json
 import re
 
 import pytest
@@ -102,6 +105,13 @@ def current_task(page) -> Task:
     return Task.objects.get(pk=int(m.group(1)))
 
 
+def exported_lines(page, base, study, name) -> list[dict]:
+    """An export of the results page, fetched with the researcher's session, as JSON lines."""
+    response = page.request.get(f"{base}/results/{study.slug}/export/{name}")
+    assert response.status == 200, response.status
+    return [json.loads(line) for line in response.text().splitlines() if line.strip()]
+
+
 def submit(page):
     clock.advance(25)
     page.get_by_role("button", name="Submit").click()
@@ -187,7 +197,18 @@ def test_pairwise_caption_study_on_desktop_and_phone(page, phone, live_server, m
         tasks = list(Task.objects.filter(item=item))
         assert sorted(t.shift for t in tasks) == [0, 1]
         assert {pk for t in tasks for pk in t.shown_order} == set(item.candidates.values_list("id", flat=True))
+
+    # Results: the pairwise section (Davidson's worths, the answers counted), and the exports a trainer reads.
     assert page.goto(f"{base}/results/{study.slug}/").status == 200
+    section = page.locator("#protocol[data-protocol=pairwise]")
+    expect(section).to_contain_text("Bradley–Terry with ties (Davidson 1970)")
+    expect(section.locator("caption").first).to_contain_text("3 answers")
+    pairs = exported_lines(page, base, study, "preferences.jsonl")
+    assert sorted(p["label"] for p in pairs) == ["both_bad", "preferred", "tie"]  # pick B, both bad, about the same
+    assert all(p["derivation"] == "pairwise" and p["chosen"] and p["rejected"] and p["motion"] for p in pairs)
+    assert len({p["rater"] for p in pairs}) == 2  # the desktop rater and the phone, hashed
+    rows = list(csv.DictReader(io.StringIO(page.request.get(f"{base}/results/{study.slug}/export/answers.csv").text())))
+    assert sorted(r["verdict"] for r in rows if r["status"] == "accepted") == ["all_bad", "pick", "same"]
 
 
 MOTIONS = {"items.csv": b"item_id,text\nd1,a person walks forward\nd2,a person jumps twice\n",
@@ -244,6 +265,16 @@ def test_best_of_three_motion_study_with_two_questions(page, phone, live_server,
     page.goto(f"{base}/studies/{study.slug}/work/{task.assignment_id}/")
     expect(page.locator("td.answer").first).to_contain_text("Which motion looks most natural? all bad")
     assert page.goto(f"{base}/results/{study.slug}/").status == 200
+    expect(page.locator("#protocol[data-protocol=best_of_n]")).to_contain_text("Plackett–Luce top-1")
+    expect(page.locator("#protocol .protocol-criterion")).to_have_count(2)  # the two questions side by side
+    pairs = exported_lines(page, base, study, "preferences.jsonl")
+    # A pick of 3 shown gives 2 pairs; "all good" / "all bad" mark each of the 3 shown pairs.
+    by = {(p["criterion"], p["label"]): 0 for p in pairs}
+    for p in pairs:
+        by[(p["criterion"], p["label"])] += 1
+    assert by == {("matches", "preferred"): 4, ("natural", "all_good"): 3, ("natural", "all_bad"): 3}
+    clip_url = re.compile(r"^/.*/[0-9a-f-]{36}\.mclip$")  # motions by their clip URL, the description as the prompt
+    assert all(p["derivation"] == "best_of_n" and clip_url.match(p["chosen"]) and p["prompt"] for p in pairs)
 
 
 def test_per_criterion_ranking_one_widget_per_question(page, live_server, media):
