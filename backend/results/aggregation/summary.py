@@ -42,13 +42,31 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
     """metrics: list of dicts {name, higher_is_better, item (n_items, n) array, system (n,) array or None}."""
     n = data.n_systems
     labels = list(labels) if labels is not None else [f"system {j + 1}" for j in range(n)]
-    msgs = []
-    out = {"version": VERSION, "n_systems": n, "labels": labels, "n_rankings": data.m, "messages": msgs}
-    lengths = data.lengths
-    appear = data.appearances
-    ranked = data.ranked_systems
+    out = {"version": VERSION, "n_systems": n, "labels": labels, "n_rankings": data.m, "messages": []}
+    complete = _overview(data, out)
+    if data.m == 0:
+        out["messages"].append({"level": "info", "key": "no_rankings",
+                                "text": "No accepted rankings yet, so there is nothing to aggregate."})
+        return clean(out)
+    _never_ranked_message(out, labels)
+    if len(out["ranked_systems"]) < 2:
+        _one_system(data, labels, out)
+        return clean(out)
+    _data_messages(data, out)
+    est = _estimates(data, labels, out, n_boot=n_boot, scheme=scheme, seed=seed, level=level,
+                     sparse_alpha=sparse_alpha, progress=progress)
+    per_item = _rank_tests(data, complete, out, alpha_test=alpha_test, pairs=pairs)
+    _agreement(data, out)
+    out["per_item_mean_rank"], out["per_item_n"] = per_item
+    out["metrics"] = _metric_rows(data, est, metrics) if metrics else []
+    return clean(out)
+
+
+def _overview(data: RankingData, out: dict) -> np.ndarray:
+    """How many rankings, raters and items, and of which shape; returns the mask of complete rankings."""
+    n, ranked, lengths = data.n_systems, data.ranked_systems, data.lengths
     out["ranked_systems"] = ranked
-    out["never_ranked"] = [j for j in range(n) if appear[j] == 0]
+    out["never_ranked"] = [j for j in range(n) if data.appearances[j] == 0]
     out["n_raters"] = len(np.unique(data.raters)) if data.m else 0
     out["n_items"] = len(np.unique(data.items)) if data.m else 0
     complete = data.complete_mask(ranked) if len(ranked) else np.zeros(data.m, bool)
@@ -56,25 +74,33 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
     out["n_partial"] = int(data.m - complete.sum())
     out["n_too_short"] = int((lengths < 2).sum())
     out["n_tied"] = int(data.tied_rankings.sum())
+    return complete
 
-    if data.m == 0:
-        msgs.append({"level": "info", "key": "no_rankings", "text": "No accepted rankings yet, so there is nothing to aggregate."})
-        return clean(out)
+
+def _never_ranked_message(out: dict, labels):
     if out["never_ranked"]:
-        msgs.append({"level": "warning", "key": "never_ranked",
-                     "text": f"Never ranked: {_names(labels, out['never_ranked'])}. No accepted ranking lists "
-                             "this system, so it is left out of every aggregate."})
-    if len(ranked) < 2:
-        seen = [j for j in range(n) if appear[j] > 0]
-        only = _names(labels, seen) if seen else "none"
-        msgs.append({"level": "warning", "key": "one_system",
-                     "text": f"Only one system has been ranked ({only}). Rankings need at least two systems "
-                             "before anything can be compared."})
-        p = patterns(data)
-        s = count_stats(p, p.counts)
-        out["histogram"] = {"share": s["hist_share"], "counts": s["hist_counts"]}
-        out["summary"] = [{"system": j, "n_rankings": int(appear[j]), "mean_rank": s["mean_rank"][j]} for j in range(n)]
-        return clean(out)
+        out["messages"].append({"level": "warning", "key": "never_ranked",
+                                "text": f"Never ranked: {_names(labels, out['never_ranked'])}. No accepted ranking "
+                                        "lists this system, so it is left out of every aggregate."})
+
+
+def _one_system(data: RankingData, labels, out: dict):
+    """Fewer than two systems ranked: only the rank counts, and why nothing is compared."""
+    n, appear = data.n_systems, data.appearances
+    seen = [j for j in range(n) if appear[j] > 0]
+    only = _names(labels, seen) if seen else "none"
+    out["messages"].append({"level": "warning", "key": "one_system",
+                            "text": f"Only one system has been ranked ({only}). Rankings need at least two systems "
+                                    "before anything can be compared."})
+    p = patterns(data)
+    s = count_stats(p, p.counts)
+    out["histogram"] = {"share": s["hist_share"], "counts": s["hist_counts"]}
+    out["summary"] = [{"system": j, "n_rankings": int(appear[j]), "mean_rank": s["mean_rank"][j]} for j in range(n)]
+
+
+def _data_messages(data: RankingData, out: dict):
+    """What the page should say about short, partial and tied rankings before any figure."""
+    msgs = out["messages"]
     if out["n_too_short"]:
         msgs.append({"level": "info", "key": "too_short",
                      "text": f"{out['n_too_short']} rankings list fewer than two systems and carry no comparison."})
@@ -84,7 +110,6 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
                              "systems, e.g. from an import). They count towards the rank histogram, mean rank "
                              "(position within the list), Borda (systems beaten), win rates and PL; the rank-based "
                              f"tests and agreement statistics use the {out['n_complete']} complete rankings only."})
-
     if out["n_tied"]:
         msgs.append({"level": "info", "key": "ties",
                      "text": f"{out['n_tied']} of {data.m} rankings rank a merged candidate: several systems produced "
@@ -93,6 +118,10 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
                              "rank uses the tie's mid-rank, Borda and win rates count half a point per tied pair, and "
                              "Plackett–Luce averages the likelihood over the orderings of the tie."})
 
+
+def _estimates(data: RankingData, labels, out: dict, *, n_boot, scheme, seed, level, sparse_alpha, progress) -> dict:
+    """Per-system estimates with their bootstrap intervals, the rank histogram and the win matrix; the
+    Plackett–Luce fit's connectivity. Returns the point estimates."""
     fit = plackett_luce.fit(data, sparse_alpha=sparse_alpha)
     boot = bootstrap.cluster_bootstrap(data, n_boot=n_boot, scheme=scheme, seed=seed, fit=fit, level=level,
                                        sparse_alpha=sparse_alpha, progress=progress)
@@ -102,8 +131,8 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
     ci = {k: boot.ci(k) for k in boot.replicates}
     first_share = s["hist_share"][:, 0]
     summary = []
-    for j in range(n):
-        row = {"system": j, "label": labels[j], "n_rankings": int(appear[j]), "first_share": first_share[j]}
+    for j in range(data.n_systems):
+        row = {"system": j, "label": labels[j], "n_rankings": int(data.appearances[j]), "first_share": first_share[j]}
         for k in ("mean_rank", "borda", "borda_mean", "theta", "p_first"):
             row[k] = est[k][j] if k in est else None
             row[k + "_ci"] = [ci[k][0][j], ci[k][1][j]] if k in ci else [None, None]
@@ -117,26 +146,36 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
     out["pl"] = {"alpha": fit.alpha, "connected": fit.connected, "systems": fit.systems,
                  "never_lost": fit.never_lost, "never_won": fit.never_won}
     if not fit.connected:
-        who = []
-        if fit.never_lost:
-            who.append(f"never ranked below another system: {_names(labels, fit.never_lost)}")
-        if fit.never_won:
-            who.append(f"never ranked above another system: {_names(labels, fit.never_won)}")
-        detail = "; ".join(who) if who else "the systems split into groups that were never compared"
-        msgs.append({"level": "warning", "key": "pl_prior",
-                     "text": f"Plackett–Luce: the comparison graph is not strongly connected ({detail}), so the "
-                             f"maximum-likelihood worths are not finite. A small prior (α = {fit.alpha:g}) keeps them "
-                             "finite; read extreme worths as bounds, not estimates."})
+        out["messages"].append(_pl_prior_message(fit, labels))
+    return est
 
-    # Tests and agreement on complete rankings, item as the unit.
+
+def _pl_prior_message(fit, labels) -> dict:
+    who = []
+    if fit.never_lost:
+        who.append(f"never ranked below another system: {_names(labels, fit.never_lost)}")
+    if fit.never_won:
+        who.append(f"never ranked above another system: {_names(labels, fit.never_won)}")
+    detail = "; ".join(who) if who else "the systems split into groups that were never compared"
+    return {"level": "warning", "key": "pl_prior",
+            "text": f"Plackett–Luce: the comparison graph is not strongly connected ({detail}), so the "
+                    f"maximum-likelihood worths are not finite. A small prior (α = {fit.alpha:g}) keeps them "
+                    "finite; read extreme worths as bounds, not estimates."}
+
+
+def _rank_tests(data: RankingData, complete: np.ndarray, out: dict, *, alpha_test, pairs) -> tuple:
+    """The Friedman test and the Holm-corrected Wilcoxon pairs on complete rankings, the item as the unit.
+    Returns the per-item mean ranks they were computed from and each item's number of rankings."""
+    n, ranked = data.n_systems, out["ranked_systems"]
     per_item, per_item_n = per_item_mean_ranks(data, mask=complete)
     per_item_r = per_item[:, ranked]
     fr = significance.friedman(per_item_r, alpha=alpha_test)
     if fr is None:
         n_blocks = int(np.isfinite(per_item_r).all(axis=1).sum())
         out["friedman"] = None
-        msgs.append({"level": "info", "key": "friedman",
-                     "text": f"The Friedman test needs at least 2 items with complete rankings; there are {n_blocks}."})
+        out["messages"].append({"level": "info", "key": "friedman",
+                                "text": "The Friedman test needs at least 2 items with complete rankings; there are "
+                                        f"{n_blocks}."})
     else:
         out["friedman"] = {"statistic": fr.statistic, "df": fr.df, "p_value": fr.p_value, "n_items": fr.n_blocks,
                            "avg_ranks": [float(fr.avg_ranks[list(ranked).index(j)]) if j in ranked else None for j in range(n)],
@@ -152,6 +191,12 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
                         "statistic": t.statistic, "p_value": t.p_value, "p_holm": t.p_holm,
                         "significant": bool(np.isfinite(t.p_holm) and t.p_holm < alpha_test)} for t in tests]
     out["alpha_test"] = alpha_test
+    return per_item, per_item_n
+
+
+def _agreement(data: RankingData, out: dict):
+    """Kendall's W, each rater's agreement with the consensus, and position bias."""
+    ranked = out["ranked_systems"]
     w = agreement.agreement_w(data, ranked)
     out["kendall_w"] = None if w is None else {
         "overall": w.overall, "chi2": w.chi2, "p_value": w.p_value, "n_rankings": w.n_rankings,
@@ -166,21 +211,17 @@ def analyse(data: RankingData, labels=None, n_boot: int = 1000, scheme: str = "r
     out["position_bias"] = None if pb is None else {
         "n_rankings": pb.n_rankings, "n_positions": pb.n_positions, "first_share": pb.first_share,
         "mean_rank": pb.mean_rank, "expected_first": pb.expected_first, "chi2": pb.chi2, "p_value": pb.p_value}
-    out["per_item_mean_rank"] = per_item
-    out["per_item_n"] = per_item_n
 
-    # Human vs metric: per-item from all rankings (mean position), system-level from the mean rank.
-    if metrics:
-        per_item_all, _ = per_item_mean_ranks(data)
-        rows = []
-        for mt in metrics:
-            ma = metric_agreement(mt["name"], per_item_all, est["mean_rank"], np.asarray(mt["item"], float),
-                                  higher_is_better=mt.get("higher_is_better", True), metric_system=mt.get("system"))
-            rows.append({"metric": ma.metric, "higher_is_better": ma.higher_is_better,
-                         "item_tau_mean": ma.item_tau_mean, "item_tau_n": ma.item_tau_n,
-                         "item_tau_ci": list(ma.item_tau_ci), "system_tau": ma.system_tau, "system_p": ma.system_p,
-                         "system_n": ma.system_n, "system_values": ma.metric_system_values})
-        out["metrics"] = rows
-    else:
-        out["metrics"] = []
-    return clean(out)
+
+def _metric_rows(data: RankingData, est: dict, metrics) -> list:
+    """Human vs metric: per item from all rankings (mean position), system-level from the mean rank."""
+    per_item_all, _ = per_item_mean_ranks(data)
+    rows = []
+    for mt in metrics:
+        ma = metric_agreement(mt["name"], per_item_all, est["mean_rank"], np.asarray(mt["item"], float),
+                              higher_is_better=mt.get("higher_is_better", True), metric_system=mt.get("system"))
+        rows.append({"metric": ma.metric, "higher_is_better": ma.higher_is_better,
+                     "item_tau_mean": ma.item_tau_mean, "item_tau_n": ma.item_tau_n,
+                     "item_tau_ci": list(ma.item_tau_ci), "system_tau": ma.system_tau, "system_p": ma.system_p,
+                     "system_n": ma.system_n, "system_values": ma.metric_system_values})
+    return rows
