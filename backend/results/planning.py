@@ -42,8 +42,29 @@ def curve_svg(p: planner.Plan, target: float | None, labels) -> str:
 
 
 @study_view(VIEW)
-def planner_page(request, study):
+def pilot_fit(sd):
+    """The pilot's worth fit in the study's own protocol (first question), or None before any answer."""
+    from backend.raters import answers
+
+    from . import protocols
+    from .aggregation import best_of_n as bn
+    from .aggregation import pairwise as pw
     from .aggregation import plackett_luce as pl
+
+    study = sd.study
+    if not answers.is_choice(study):
+        return pl.fit(sd.data) if sd.data.m else None
+    key = answers.first_key(study)
+    if study.protocol == study.Protocol.PAIRWISE:
+        d = protocols.pairwise_data(sd, key)
+        return pw.fit(d) if d.m else None
+    d = protocols.best_of_n_data(sd, key)
+    return bn.fit(d) if d.m else None
+
+
+def planner_page(request, study):
+    from backend.studies.protocols import shown_per_task
+
     from .computing import load
 
     q = request.GET
@@ -55,7 +76,9 @@ def planner_page(request, study):
     gaps = _float_list(q.get("gaps"), [0.3] * (n_sys - 1))
     source = "assumed"
     sd = load(study)
-    fit = pl.fit(sd.data) if sd.data.m else None
+    fit = pilot_fit(sd)
+    # The choice protocols are planned as what their tasks show (pairwise: 2 of the systems), not as rankings.
+    shown = shown_per_task(study, n_sys) if study.protocol != study.Protocol.RANKING else None
     labels = [s.name for s in sd.systems]
     current = len(np.unique(sd.data.raters)) if sd.data.m else 0
     if fit is not None and len(fit.systems) >= 2 and q.get("use") != "assumed":
@@ -70,10 +93,12 @@ def planner_page(request, study):
         a, b = int(q["a"]), int(q["b"])
         if 0 <= a < len(theta) and 0 <= b < len(theta) and a != b:
             pair = (a, b)
-    p = planner.plan(theta, n_items, per_rater, n_sims=30, item_sd=item_sd, pair=pair, seed=int(study.seed or 0))
+    shown = None if shown is None else min(shown, len(theta))
+    p = planner.plan(theta, n_items, per_rater, n_sims=30, item_sd=item_sd, pair=pair, seed=int(study.seed or 0),
+                     shown=shown)
     meets = p.first_meeting(target_half_width=target)
     power_meets = p.first_meeting(target_power=float(q.get("power") or 0.8)) if pair else None
-    ctx = {"study": study, "plan": p, "target": target, "meets": meets, "source": source, "labels": labels,
+    ctx = {"study": study, "plan": p, "shown": shown, "target": target, "meets": meets, "source": source, "labels": labels,
            "theta": theta, "current_raters": current, "more": None if meets is None else max(0, meets.n_raters - current),
            "svg": curve_svg(p, target, labels), "n_items": n_items, "per_rater": per_rater, "item_sd": item_sd,
            "gaps": ", ".join(f"{g:g}" for g in gaps), "pair": pair, "power_meets": power_meets,

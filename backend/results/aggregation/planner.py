@@ -1,4 +1,4 @@
-"""Study planner: how many raters a ranking study needs, by simulation.
+"""Study planner: how many raters a study needs, by simulation.
 
 Given assumed log-worths θ (or a pilot's fitted ones), the items, the candidates shown per item and the items
 each rater ranks, `plan` simulates whole studies (`simulate.simulate_study`: a crossed design of raters and
@@ -8,6 +8,12 @@ sampling error: the predicted 95 % interval half-width of each system's worth is
 deviation, and the power to separate two named systems is the share of simulated studies whose difference
 θ_a − θ_b lies more than 1.96 standard deviations from 0 on the right side. Tests check the predicted width
 against the cluster-bootstrap intervals of fresh simulated studies of the recommended size (within 15 %).
+
+The choice protocols (`shown` set): each simulated task shows `shown` systems and the rater picks one (PL top-1,
+`simulate.simulate_choices`), fitted as the results page fits best of N (`best_of_n.fit`). A pair is best of 2:
+Davidson's model without ties is Bradley–Terry, the same likelihood. "About the same", "all good" and "all bad"
+answers carry no preference and are not simulated, so the prediction holds for the decided answers: plan for
+that many, and divide by the pilot's share of decided answers.
 """
 from __future__ import annotations
 
@@ -16,8 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import best_of_n as bn
 from . import plackett_luce as pl
-from .simulate import simulate_study
+from .simulate import simulate_choices, simulate_study
 
 Z = 1.959963984540054
 
@@ -56,8 +63,24 @@ def n_raters_for(n_items: int, raters_per_item: int, items_per_rater: int) -> in
     return max(math.ceil(n_items * raters_per_item / items_per_rater), raters_per_item)
 
 
+def _simulated_fit(theta, n_items: int, r: int, items_per_rater: int, rng, item_sd: float, shown: int | None):
+    """The fitted centred log-worths of one simulated study, or None when it left a system unfitted."""
+    if shown is None:
+        d = simulate_study(theta, n_items=n_items, raters_per_item=r, items_per_rater=items_per_rater, rng=rng,
+                           item_sd=item_sd, shown_random=False)
+        f = pl.fit(d)
+    else:
+        c = simulate_choices(theta, n_items, r, items_per_rater, shown, rng, item_sd=item_sd)
+        m = len(c["items"])
+        f = bn.fit(bn.BestOfNData(shown=tuple(tuple((int(s),) for s in row) for row in c["shown"]),
+                                  verdict=np.full(m, bn.PICK), pick=c["pick"], raters=c["raters"], items=c["items"],
+                                  n_systems=len(theta)))
+    return f.theta if f is not None and len(f.systems) == len(theta) else None
+
+
 def plan(theta, n_items: int, items_per_rater: int, raters_per_item=(1, 2, 3, 4, 6, 8, 12, 16), n_sims: int = 40,
-         item_sd: float = 0.0, pair: tuple | None = None, seed: int = 0) -> Plan:
+         item_sd: float = 0.0, pair: tuple | None = None, seed: int = 0, shown: int | None = None) -> Plan:
+    """`shown`: None for rankings of every system; k for choice tasks showing k systems (pairwise: 2)."""
     theta = np.asarray(theta, dtype=float)
     theta = theta - theta.mean()
     items_per_rater = max(1, min(items_per_rater, n_items))
@@ -65,13 +88,8 @@ def plan(theta, n_items: int, items_per_rater: int, raters_per_item=(1, 2, 3, 4,
                pair=pair)
     rng = np.random.default_rng(seed)
     for r in raters_per_item:
-        fits = []
-        for _ in range(n_sims):
-            d = simulate_study(theta, n_items=n_items, raters_per_item=r, items_per_rater=items_per_rater, rng=rng,
-                               item_sd=item_sd, shown_random=False)
-            f = pl.fit(d)
-            if f is not None and len(f.systems) == len(theta):
-                fits.append(f.theta)
+        fits = [f for f in (_simulated_fit(theta, n_items, r, items_per_rater, rng, item_sd, shown)
+                            for _ in range(n_sims)) if f is not None]
         fits = np.asarray(fits)
         sd = fits.std(axis=0, ddof=1) if len(fits) > 2 else np.full(len(theta), np.nan)
         power = None

@@ -40,3 +40,18 @@ def simulate_study(theta, n_items: int, raters_per_item: int, items_per_rater: i
     shown = np.array([rng.permutation(n) for _ in range(m)]) if shown_random else np.tile(np.arange(n), (m, 1))
     seconds = rng.lognormal(mean=np.log(40), sigma=0.4, size=m)
     return RankingData(rankings=rankings, raters=raters, items=items, n_systems=n, shown=shown, seconds=seconds)
+
+
+def simulate_choices(theta, n_items: int, raters_per_item: int, items_per_rater: int, shown: int,
+                     rng: np.random.Generator, item_sd: float = 0.0) -> dict:
+    """A crossed design of choice tasks (pairwise: shown=2; best of N: shown=N): each task shows `shown` of the n
+    systems, a random subset in random order, and the rater picks one by PL top-1 (Gumbel-max over the shown).
+    Returns {"items", "raters" (m,), "shown" (m, shown) system indices, "pick" (m,) display index}."""
+    theta = np.asarray(theta, dtype=float)
+    n = len(theta)
+    items, raters = crossed_design(n_items, raters_per_item, items_per_rater)
+    m = len(items)
+    item_theta = theta[None, :] + item_sd * rng.standard_normal((n_items, n))
+    subsets = np.argsort(rng.random((m, n)), axis=1)[:, :shown]
+    utility = np.take_along_axis(item_theta[items], subsets, axis=1) + rng.gumbel(size=(m, shown))
+    return {"items": items, "raters": raters, "shown": subsets, "pick": np.argmax(utility, axis=1)}
