@@ -41,7 +41,6 @@ def curve_svg(p: planner.Plan, target: float | None, labels) -> str:
         return to_svg(fig, "planner")
 
 
-@study_view(VIEW)
 def pilot_fit(sd):
     """The pilot's worth fit in the study's own protocol (first question), or None before any answer."""
     from backend.raters import answers
@@ -62,6 +61,7 @@ def pilot_fit(sd):
     return bn.fit(d) if d.m else None
 
 
+@study_view(VIEW)
 def planner_page(request, study):
     from backend.studies.protocols import shown_per_task
 
