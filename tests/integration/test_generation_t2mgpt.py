@@ -14,7 +14,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.django_db(t
 def test_t2mgpt_demo_model_fills_a_motion_study(starter_service, client):
     from worker.tm2t import registry
 
-    if registry.DEMO_T2MGPT not in registry.discover():
+    if registry.STARTER_T2MGPT not in registry.discover():
         pytest.skip("the T2M-GPT demo models are not shipped in this checkout")
     mot = motion_study(starter_service, ["a person walks forward", "a person jumps up"], slug="gpt-mot")
     html = client.get(f"/studies/{mot.slug}/").content.decode()

@@ -7,7 +7,7 @@ relative to the root: the official release unpacked there gives ``t2m/VQVAEV3_CB
 folders are found the same way. A name may also be given as its last part when only one folder has it.
 
 The demo models shipped in the repository (``worker/tm2t/demo_checkpoints``, trained on MotionEval-Synth by
-``python -m worker.train.demo``) are always offered too, under the prefix ``demo/``: ``demo/tokenizer``,
+``python -m worker.train.starter``) are always offered too, under the prefix ``demo/``: ``demo/tokenizer``,
 ``demo/m2t``, ``demo/t2m`` and ``demo/evaluator`` (these names are stable; a folder of the same name under the
 root takes precedence). The default motion2text / text2motion checkpoints are the official ones when they are
 installed under the root, else the demo ones (``default_name``), so a fresh clone describes and generates
@@ -24,7 +24,7 @@ folders (opt.txt's ``model_kind``) and its release's own layout (e.g. T2M-GPT's 
 no opt.txt), and which kind its generators decode with. Every entry carries its ``family``; the callers
 (``worker.tm2t.api``, ``worker.model_batches``, ``worker.train.systems``) route by it. A new family (say
 MoMask's residual VQ) is a new ``Family`` here and a module of its own, not a new path through the code.
-The shipped demo models of every family are offered under ``demo/`` (``DEMO_ROOT``, ``T2MGPT_DEMO_ROOT``).
+The shipped starter models of every family are offered under ``demo/`` (``STARTER_ROOT``, ``T2MGPT_STARTER_ROOT``).
 """
 from __future__ import annotations
 
@@ -43,16 +43,16 @@ GLOVE_ENV = "MOTIONEVAL_GLOVE"
 DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "var" / "checkpoints"
 OFFICIAL_MOTION2TEXT = "t2m/M2T_EL4_DL4_NH8_PS"
 OFFICIAL_TEXT2MOTION = "t2m/T2M_Seq2Seq_NML1_Ear_SME0_N"
-DEMO_ROOT = Path(__file__).resolve().parent / "demo_checkpoints"
-DEMO_PREFIX = "demo"
-DEMO_TOKENIZER = "demo/tokenizer"
-DEMO_MOTION2TEXT = "demo/m2t"
-DEMO_TEXT2MOTION = "demo/t2m"
-DEMO_EVALUATOR = "demo/evaluator"
-DEMO_T2MGPT = "demo/t2mgpt"
-T2MGPT_DEMO_ROOT = Path(__file__).resolve().parents[1] / "t2mgpt" / "demo_checkpoints"
-_DEFAULTS = {"motion2text": (OFFICIAL_MOTION2TEXT, DEMO_MOTION2TEXT),
-             "text2motion": (OFFICIAL_TEXT2MOTION, DEMO_TEXT2MOTION)}
+STARTER_ROOT = Path(__file__).resolve().parent / "demo_checkpoints"
+STARTER_PREFIX = "demo"
+STARTER_TOKENIZER = "demo/tokenizer"
+STARTER_MOTION2TEXT = "demo/m2t"
+STARTER_TEXT2MOTION = "demo/t2m"
+STARTER_EVALUATOR = "demo/evaluator"
+STARTER_T2MGPT = "demo/t2mgpt"
+T2MGPT_STARTER_ROOT = Path(__file__).resolve().parents[1] / "t2mgpt" / "demo_checkpoints"
+_DEFAULTS = {"motion2text": (OFFICIAL_MOTION2TEXT, STARTER_MOTION2TEXT),
+             "text2motion": (OFFICIAL_TEXT2MOTION, STARTER_TEXT2MOTION)}
 _MAX_DEPTH = 3
 
 
@@ -117,26 +117,26 @@ def checkpoints_root() -> Path:
 
 def discover(root=None) -> dict[str, Entry]:
     """All checkpoint folders by name: under ``root`` alone when given, else under the configured root plus
-    the shipped demo models (``demo/…``)."""
+    the shipped starter models (``demo/…``)."""
     if root is not None:
         return _discover_tree(Path(root))
     found = _discover_tree(checkpoints_root())
-    for demo_root in (DEMO_ROOT, T2MGPT_DEMO_ROOT):  # each family's shipped demo models
-        for name, entry in _discover_tree(demo_root, DEMO_PREFIX).items():
+    for starter_root in (STARTER_ROOT, T2MGPT_STARTER_ROOT):  # each family's shipped starter models
+        for name, entry in _discover_tree(starter_root, STARTER_PREFIX).items():
             found.setdefault(name, entry)
     return found
 
 
 def default_name(task: str, family: str = "tm2t") -> str:
     """The checkpoint ``describe`` (task 'motion2text') or ``generate`` ('text2motion') use by default: the
-    official one when installed, else the shipped demo model. ``family='t2mgpt'`` (text2motion only): the
+    official one when installed, else the shipped starter model. ``family='t2mgpt'`` (text2motion only): the
     first T2M-GPT release folder under the root, else ``demo/t2mgpt``."""
     if family == t2mgpt_family.FAMILY:
         if task != "text2motion":
             raise ValueError("T2M-GPT has text→motion models only")
         released = sorted(n for n, e in _discover_tree(checkpoints_root()).items()
                           if e.kind == t2mgpt_family.GPT and e.official)
-        return released[0] if released else DEMO_T2MGPT
+        return released[0] if released else STARTER_T2MGPT
     official, demo = _DEFAULTS[task]
     return official if official in _discover_tree(checkpoints_root()) else demo
 

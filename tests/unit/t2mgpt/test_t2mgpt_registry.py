@@ -6,7 +6,7 @@ from worker import model_batches
 from worker.t2mgpt import checkpoints, family
 from worker.tm2t import api, registry
 
-pytestmark = pytest.mark.skipif(not (registry.T2MGPT_DEMO_ROOT / "t2mgpt" / "opt.txt").is_file(),
+pytestmark = pytest.mark.skipif(not (registry.T2MGPT_STARTER_ROOT / "t2mgpt" / "opt.txt").is_file(),
                                 reason="the T2M-GPT demo models are not shipped in this checkout")
 
 
@@ -25,7 +25,7 @@ def test_every_kind_belongs_to_one_family():
 
 def test_demo_models_are_offered_beside_tm2t_ones():
     entries = registry.discover()
-    gpt, vq = entries[registry.DEMO_T2MGPT], entries["demo/t2mgpt_vqvae"]
+    gpt, vq = entries[registry.STARTER_T2MGPT], entries["demo/t2mgpt_vqvae"]
     assert (gpt.kind, gpt.family, vq.kind) == ("t2mgpt", "t2mgpt", "t2mgpt_vqvae")
     assert "demo/t2m" in entries and entries["demo/t2m"].family == "tm2t"
     assert registry.tokenizer_for(gpt).name == "demo/t2mgpt_vqvae"

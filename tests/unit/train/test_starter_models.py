@@ -15,8 +15,8 @@ def no_official(tmp_path, monkeypatch):
 
 def test_defaults_prefer_official_models(tmp_path, monkeypatch):
     monkeypatch.setenv("MOTIONEVAL_CHECKPOINTS", str(tmp_path))
-    assert registry.default_name("motion2text") == registry.DEMO_MOTION2TEXT == "demo/m2t"
-    assert registry.default_name("text2motion") == registry.DEMO_TEXT2MOTION == "demo/t2m"
+    assert registry.default_name("motion2text") == registry.STARTER_MOTION2TEXT == "demo/m2t"
+    assert registry.default_name("text2motion") == registry.STARTER_TEXT2MOTION == "demo/t2m"
     for name in (registry.OFFICIAL_MOTION2TEXT, registry.OFFICIAL_TEXT2MOTION):
         (tmp_path / name / "model").mkdir(parents=True)
         (tmp_path / name / "opt.txt").write_text("name: x\n")
@@ -26,8 +26,8 @@ def test_defaults_prefer_official_models(tmp_path, monkeypatch):
 
 
 def test_demo_root_is_always_discovered_and_shadowed_by_the_root(tmp_path, monkeypatch, tiny_demo):
-    monkeypatch.setattr(registry, "DEMO_ROOT", tiny_demo)
-    monkeypatch.setattr(registry, "T2MGPT_DEMO_ROOT", tmp_path / "no_t2mgpt_demo")  # the other family's demo
+    monkeypatch.setattr(registry, "STARTER_ROOT", tiny_demo)
+    monkeypatch.setattr(registry, "T2MGPT_STARTER_ROOT", tmp_path / "no_t2mgpt_demo")  # the other family's demo
     monkeypatch.setenv("MOTIONEVAL_CHECKPOINTS", str(tmp_path / "root"))
     entries = registry.discover()
     assert {n: e.kind for n, e in entries.items()} == {"demo/tokenizer": "tokenizer", "demo/m2t": "motion2text"}
@@ -60,19 +60,19 @@ def tiny_demo(tmp_path):
     return root
 
 
-shipped = pytest.mark.skipif(not (registry.DEMO_ROOT / "m2t" / "model" / "finest.tar").is_file(),
+shipped = pytest.mark.skipif(not (registry.STARTER_ROOT / "m2t" / "model" / "finest.tar").is_file(),
                              reason="no demo models in worker/tm2t/demo_checkpoints")
 
 
 @shipped
 def test_shipped_models_load_strictly_and_are_small():
-    total = sum(p.stat().st_size for p in registry.DEMO_ROOT.rglob("*") if p.is_file())
+    total = sum(p.stat().st_size for p in registry.STARTER_ROOT.rglob("*") if p.is_file())
     assert total < 25 * 2 ** 20
     for name, kind in (("tokenizer", "tokenizer"), ("m2t", "motion2text"), ("t2m", "text2motion"),
                        ("evaluator", "evaluator")):
-        ck = checkpoints.load(registry.DEMO_ROOT / name, kind=kind)
+        ck = checkpoints.load(registry.STARTER_ROOT / name, kind=kind)
         assert not ck.official
-    assert (registry.DEMO_ROOT / "README.md").is_file() and (registry.DEMO_ROOT / "glove").is_dir()
+    assert (registry.STARTER_ROOT / "README.md").is_file() and (registry.STARTER_ROOT / "glove").is_dir()
 
 
 @shipped

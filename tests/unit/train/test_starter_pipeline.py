@@ -1,14 +1,14 @@
-"""Pieces of the demo command that need no training: stage processes, failures, shipping."""
+"""Pieces of the starter-models command that need no training: stage processes, failures, shipping."""
 import pytest
 
-from worker.train import demo
+from worker.train import starter
 from worker.train.loop import TrainError
 
 
 def test_a_failing_stage_is_reported_with_its_log(tmp_path):
-    job = demo.Job("vq", "worker.train.vq", ["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "o")])
+    job = starter.Job("vq", "worker.train.vq", ["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "o")])
     with pytest.raises(TrainError) as err:
-        demo.run_jobs([job], tmp_path, progress=False)
+        starter.run_jobs([job], tmp_path, progress=False)
     msg = str(err.value)
     assert str(tmp_path / "vq.log") in msg and "the vq stage failed (exit 2)" in msg
     assert str(tmp_path / "missing" / "Mean.npy") in msg and "not found" in msg
@@ -21,7 +21,7 @@ def test_shipping_copies_weights_without_optimiser_states(tmp_path):
     for name, data in (("opt.txt", b"name: x\n"), ("model/finest.tar", b"w"), ("model/latest.tar", b"big"),
                        ("meta/mean.npy", b"m"), ("train_log.jsonl", b"{}\n")):
         (src / name).write_bytes(data)
-    demo._copy_model(src, dst)
+    starter._copy_model(src, dst)
     assert sorted(p.relative_to(dst).as_posix() for p in dst.rglob("*") if p.is_file()) == [
         "meta/mean.npy", "model/finest.tar", "opt.txt", "train_log.jsonl"]
 
@@ -29,7 +29,7 @@ def test_shipping_copies_weights_without_optimiser_states(tmp_path):
 def test_demo_refuses_a_used_work_folder(tmp_path, capsys):
     (tmp_path / "w").mkdir()
     (tmp_path / "w" / "x").write_text("")
-    assert demo.main(["--work", str(tmp_path / "w"), "--out", str(tmp_path / "o")]) == 2
+    assert starter.main(["--work", str(tmp_path / "w"), "--out", str(tmp_path / "o")]) == 2
     assert "already exists" in capsys.readouterr().err
-    assert demo.main(["--work", str(tmp_path / "none"), "--out", str(tmp_path / "o"), "--only-ship"]) == 2
+    assert starter.main(["--work", str(tmp_path / "none"), "--out", str(tmp_path / "o"), "--only-ship"]) == 2
     assert "holds no trained models" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""``python -m worker.train.demo --out worker/tm2t/demo_checkpoints``: make the shipped demo models from
+"""``python -m worker.train.starter --out worker/tm2t/demo_checkpoints``: make the shipped starter models from
 scratch — the MotionEval-Synth corpus, then tokenizer, motion→text, text→motion and the evaluator with the
 ``demo`` presets, then their metrics on the synthetic test split.
 
@@ -136,8 +136,8 @@ def folder_size(path: Path) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m worker.train.demo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default=str(DEFAULT_OUT), help=f"where the demo models go (default {DEFAULT_OUT})")
+    ap = argparse.ArgumentParser(prog="python -m worker.train.starter", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(DEFAULT_OUT), help=f"where the starter models go (default {DEFAULT_OUT})")
     ap.add_argument("--work", default="var/demo_training", help="corpus, training folders and logs "
                                                                 "(default var/demo_training; must not exist yet)")
     ap.add_argument("--clips", type=int, default=1000, help="MotionEval-Synth clips (default 1000)")
@@ -231,7 +231,7 @@ def ship(args, work: Path, out: Path, run: dict) -> dict:
     summary = {**run, "stage_seconds": timings, "evaluation_cpu_seconds": round(_cpu() - cpu0, 1),
                "size_bytes": folder_size(out), "metrics": metrics}
     (out / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    from .demo_report import readme_text, render_samples
+    from .starter_report import readme_text, render_samples
 
     (out / "README.md").write_text(readme_text(summary), encoding="utf-8")
     if args.figure:
@@ -256,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         work.mkdir(parents=True, exist_ok=True)
         run = train_all(args, work)
     summary = ship(args, work, out, run)
-    print(f"demo models in {out}: {summary['size_bytes'] / 2 ** 20:.1f} MB; training "
+    print(f"starter models in {out}: {summary['size_bytes'] / 2 ** 20:.1f} MB; training "
           f"{summary.get('seconds', 0) / 60:.1f} min ({summary.get('cpu_seconds', 0) / 60:.1f} CPU-min; load average "
           f"{summary.get('load_average')})", flush=True)
     return 0
