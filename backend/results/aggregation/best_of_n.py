@@ -150,6 +150,9 @@ def fit(data: BestOfNData, sparse_alpha: float = pl.DEFAULT_SPARSE_ALPHA) -> Cho
     connected = bool(pl.strongly_connected(wins[np.ix_(systems, systems)]))
     alpha = 0.0 if connected else sparse_alpha
     theta, ok = choice_sets.newton(d, weight[None], alpha=alpha)
+    if not ok[0] and alpha == 0.0:  # a near-degenerate pilot: the small penalty, as for a graph not connected
+        alpha, connected = sparse_alpha, False
+        theta, ok = choice_sets.newton(d, weight[None], alpha=alpha)
     if not ok[0]:
         raise RuntimeError("the best-of-N choice fit did not converge")
     return ChoiceFit(systems=systems, theta=theta[0] - theta[0].mean(), alpha=alpha, connected=connected)

@@ -230,6 +230,12 @@ def fit(data: PairwiseData, both_bad: str = "exclude", alpha: float | None = Non
     if alpha is None:
         alpha = 0.0 if connected else sparse_alpha
     theta, nu, ok = fit_counts(wins[sub][None], ties[sub][None], alpha=alpha)
+    if not ok[0] and alpha == 0.0:
+        # Ties count half a win for connectivity, but a connected graph does not always have a finite Davidson
+        # MLE (one win and one tie between the same two systems: the likelihood grows along d → ∞, ν → ∞). Then,
+        # as for a graph that is not connected, the small penalty gives the finite estimate.
+        alpha, connected = sparse_alpha, False
+        theta, nu, ok = fit_counts(wins[sub][None], ties[sub][None], alpha=alpha)
     if not ok[0]:
         raise RuntimeError("the Davidson fit did not converge")
     return DavidsonFit(systems=systems, theta=theta[0], nu=float(nu[0]), alpha=float(alpha), connected=connected)

@@ -149,3 +149,15 @@ def test_rater_agreement_flags_the_rater_who_answers_against_the_others():
     ra = pw.rater_agreement(data, pw.fit(data))
     assert ra["tau"][3] == pytest.approx(-1.0) and all(ra["tau"][:3] > 0.8)
     assert ra["n"].tolist() == [21, 20, 20, 20]
+
+
+def test_a_pilot_whose_maximum_likelihood_is_at_infinity_gets_the_penalised_fit():
+    """One win and one tie between the same two systems: the graph is connected (a tie counts half a win each way),
+    yet the Davidson likelihood grows without bound (d → ∞, ν → ∞). A three-answer pilot like this must still give
+    a results page: the fit falls back to the small penalty, as for a graph that is not connected."""
+    d = pw.PairwiseData(left=np.array([2, 0]), right=np.array([0, 2]), outcome=np.array([pw.LEFT, pw.TIE]),
+                        raters=np.array([0, 1]), items=np.array([0, 0]), n_systems=3)
+    f = pw.fit(d)
+    assert f.alpha > 0 and not f.connected and np.isfinite(f.theta).all() and f.theta[1] > f.theta[0]
+    out = pw.summarise(d, n_boot=50, seed=1)
+    assert out["fitted"] and not out["connected"]
