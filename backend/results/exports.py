@@ -23,6 +23,15 @@ def _iso(dt):
     return dt.isoformat() if dt else None
 
 
+def _cell(v):
+    """A record's value as a CSV cell: lists joined by "|", booleans as 1/0."""
+    if isinstance(v, list):
+        return "|".join("" if x is None else str(x) for x in v)
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    return v
+
+
 def _csv(header, rows) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -86,15 +95,8 @@ def ranking_records(study) -> list[dict]:
 
 
 def rankings_csv(study) -> str:
-    def cell(v):
-        if isinstance(v, list):
-            return "|".join("" if x is None else str(x) for x in v)
-        if isinstance(v, bool):
-            return "1" if v else "0"
-        return v
-
     recs = ranking_records(study)
-    return _csv(RANKING_FIELDS, ([cell(r[f]) for f in RANKING_FIELDS] for r in recs))
+    return _csv(RANKING_FIELDS, ([_cell(r[f]) for f in RANKING_FIELDS] for r in recs))
 
 
 def rankings_json(study) -> str:
@@ -392,14 +394,7 @@ def answer_records(study) -> list[dict]:
 
 
 def answers_csv(study) -> str:
-    def cell(v):
-        if isinstance(v, list):
-            return "|".join("" if x is None else str(x) for x in v)
-        if isinstance(v, bool):
-            return "1" if v else "0"
-        return v
-
-    return _csv(ANSWER_FIELDS, ([cell(r[f]) for f in ANSWER_FIELDS] for r in answer_records(study)))
+    return _csv(ANSWER_FIELDS, ([_cell(r[f]) for f in ANSWER_FIELDS] for r in answer_records(study)))
 
 
 def answers_json(study) -> str:

@@ -5,9 +5,9 @@
 // fetch submission that keeps the page (and the players) where they are when the server refuses an answer.
 // Touch: a radio changes only on a tap (a click), never on a swipe, so scrolling cannot choose.
 import { pageRecorder } from "./events.js";
+import { postAnswer, REFUSED } from "./task_post.js";
 import { countdownText } from "./ranking.js";
 
-const REFUSED = new Set(["invalid", "playback", "wait"]);
 const KEYS = "abcd";
 
 /** "A or B" / "A, B, C or D" (the server's options() wording). */
@@ -169,21 +169,8 @@ export class ChoiceWidget {
   async send() {
     if (this.sending) return;
     this.sending = true;
-    this.form.setAttribute("aria-busy", "true");
-    const body = new FormData(this.form);
-    let data = null;
-    try {
-      const resp = await this.fetch(this.form.action || this.form.ownerDocument.location.href, {
-        method: "POST", body, credentials: "same-origin",
-        headers: { Accept: "application/json", "X-Ranking-Widget": "1" },
-      });
-      if ((resp.headers.get("Content-Type") || "").includes("application/json")) data = await resp.json();
-    } catch {
-      data = null;
-    } finally {
-      this.sending = false;
-      this.form.removeAttribute("aria-busy");
-    }
+    const data = await postAnswer(this.form, this.fetch);
+    this.sending = false;
     if (!data?.outcome) {
       HTMLFormElement.prototype.submit.call(this.form);
       return;

@@ -2,6 +2,7 @@
 // of truth, as in the original AMT form: dragging and keyboard moves only fill it, typing in it
 // reorders the list, and the hidden `events` field carries what the rater did.
 import { pageRecorder } from "./events.js";
+import { postAnswer, REFUSED } from "./task_post.js";
 
 // The one grammar of a ranking, shared with the server (backend/raters/ranking.py) through the table
 // frontend/tests/fixtures/ranking_cases.json: commas, semicolons or spaces separate the numbers (a run counts
@@ -61,7 +62,6 @@ const ordinal = (i) => ORDINAL[i] ?? `${i + 1}th`;
 export const LONG_PRESS_MS = 400;
 export const LONG_PRESS_SLOP = 8;
 // Outcomes of a POST that leave the rater on the task: the server's problems are shown in place.
-const REFUSED = new Set(["invalid", "playback", "wait"]);
 
 /** The countdown line of a study with show_submit_countdown (msLeft: until Submit counts). */
 export function countdownText(msLeft, minSeconds) {
@@ -364,21 +364,8 @@ export class RankingWidget {
   async send() {
     if (this.sending) return;
     this.sending = true;
-    this.form.setAttribute("aria-busy", "true");
-    const body = new FormData(this.form); // fires "formdata": the events are current
-    let data = null;
-    try {
-      const resp = await this.fetch(this.form.action || this.form.ownerDocument.location.href, {
-        method: "POST", body, credentials: "same-origin",
-        headers: { Accept: "application/json", "X-Ranking-Widget": "1" },
-      });
-      if ((resp.headers.get("Content-Type") || "").includes("application/json")) data = await resp.json();
-    } catch {
-      data = null;
-    } finally {
-      this.sending = false;
-      this.form.removeAttribute("aria-busy");
-    }
+    const data = await postAnswer(this.form, this.fetch);
+    this.sending = false;
     if (!data?.outcome) {
       HTMLFormElement.prototype.submit.call(this.form); // the no-JavaScript path: the server answers with a page
       return;

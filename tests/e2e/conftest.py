@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 from django.conf import settings
 from django.test import Client
+from playwright.sync_api import expect
 
 from tests.fixtures import accounts
 
@@ -59,3 +60,12 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if "tests/e2e/" in str(item.fspath):
             item.add_marker(pytest.mark.e2e)
+
+
+def log_in(page, base):
+    """Log in through the login form as the researcher (the `researcher` fixture's account)."""
+    page.goto(f"{base}/studies/")
+    page.fill("#id_username", accounts.RESEARCHER)
+    page.fill("#id_password", accounts.RESEARCHER_PASSWORD)
+    page.keyboard.press("Enter")
+    expect(page).to_have_url(f"{base}/studies/")

@@ -18,8 +18,7 @@ from backend.raters.models import Task
 from backend.studies.models import Study
 from tests.backend.studies.motion_files import fk_joints, npy_bytes, zip_bytes
 from tests.e2e.a11y import axe_violations, vnu_errors
-from tests.e2e.conftest import SCREENSHOTS
-from tests.fixtures import accounts
+from tests.e2e.conftest import SCREENSHOTS, log_in
 
 pytestmark = pytest.mark.django_db(transaction=True)
 
@@ -40,14 +39,6 @@ def phone(browser, browser_context_args):
     context = browser.new_context(**{**browser_context_args, **PHONE})
     yield context.new_page()
     context.close()
-
-
-def log_in(page, base):
-    page.goto(f"{base}/studies/")
-    page.fill("#id_username", accounts.RESEARCHER)
-    page.fill("#id_password", accounts.RESEARCHER_PASSWORD)
-    page.keyboard.press("Enter")
-    expect(page).to_have_url(f"{base}/studies/")
 
 
 def create(page, base, title, kind, protocol, *, shown="", criteria="", candidates=3):

@@ -10,7 +10,7 @@ from backend.raters import clock
 from backend.studies.duplicates import merge_duplicates
 from backend.studies.models import Item, Study, System
 from tests.e2e.a11y import axe_violations, vnu_errors
-from tests.fixtures import accounts
+from tests.e2e.conftest import log_in
 from tests.fixtures.studies import live_study, make_study
 
 pytestmark = pytest.mark.django_db(transaction=True)
@@ -30,14 +30,6 @@ def study(transactional_db, settings, tmp_path):
     merge_duplicates(study.items.all())
     yield study
     clock.reset()
-
-
-def log_in(page, base):
-    page.goto(f"{base}/studies/")
-    page.fill("#id_username", accounts.RESEARCHER)
-    page.fill("#id_password", accounts.RESEARCHER_PASSWORD)
-    page.keyboard.press("Enter")
-    expect(page).to_have_url(f"{base}/studies/")
 
 
 def served(page) -> str:

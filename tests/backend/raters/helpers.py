@@ -39,3 +39,11 @@ def answer(client, task: Task, ranking: str | None = None, wait: float = 25, eve
     clock.advance(wait)
     return client.post(f"/r/{task.assignment.study.slug}/task/{task.pk}/",
                        {"ranking": ranking if ranking is not None else gt_first(task), "events": events})
+
+
+def answer_pairs(client, study, n: int, wait: float = 25):
+    """Answer the rater's next `n` tasks of a one-question pairwise study, picking A and B in turn."""
+    for k in range(n):
+        task = next_task(client, study)
+        clock.advance(wait)
+        client.post(f"/r/{study.slug}/task/{task.pk}/", {"choice-overall": str(k % 2), "events": ""})

@@ -2,14 +2,14 @@
 out the items and (pairwise, best of N) the candidate windows whose systems' intervals overlap most."""
 import pytest
 
-from backend.raters import adaptive, clock, pool
+from backend.raters import adaptive, pool
 from backend.raters.models import Task
 from backend.results import allocation
 from backend.results.tasks import refresh_allocation
 from backend.studies.models import Candidate, Item, Study, System
 from tests.fixtures.studies import live_study
 
-from .helpers import answer, join, next_task
+from .helpers import answer, answer_pairs, join, next_task
 
 pytestmark = [pytest.mark.django_db]
 
@@ -115,10 +115,7 @@ def test_a_pairwise_refit_scores_the_systems_from_its_own_fit(client, settings):
     study = live_study(n_items=12, n_candidates=3, protocol=Study.Protocol.PAIRWISE, ratings_per_item=1,
                        items_per_assignment=12, adaptive_allocation=True)
     join(client, study)
-    for n in range(12):
-        task = next_task(client, study)
-        clock.advance(25)
-        client.post(f"/r/{study.slug}/task/{task.pk}/", {"choice-overall": str(n % 2), "events": ""})
+    answer_pairs(client, study, 12)
     assert Task.objects.filter(assignment__study=study, status=Task.Status.ACCEPTED).count() == 12
     assert refresh_allocation(study.pk)["status"] == "done"
     study.refresh_from_db()

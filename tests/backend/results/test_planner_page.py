@@ -3,7 +3,7 @@ import pytest
 
 from backend.raters.models import Task
 from backend.studies.models import Study
-from tests.backend.raters.helpers import join, next_task
+from tests.backend.raters.helpers import answer_pairs, join
 from tests.fixtures.studies import live_study
 
 pytestmark = [pytest.mark.django_db]
@@ -16,18 +16,13 @@ def test_a_ranking_study_is_planned_as_rankings(rc):
 
 
 def test_a_pairwise_study_is_planned_as_pairs_from_its_pilot(rc, client):
-    from backend.raters import clock
-
     study = live_study(n_items=6, n_candidates=3, protocol=Study.Protocol.PAIRWISE, ratings_per_item=2,
                        items_per_assignment=6, slug="pairs")
     html = rc.get(f"/results/{study.slug}/planner/").content.decode()
     assert "each simulated task shows 2 of the systems" in html and "Answers</th>" in html
     assert "assumed log-worth gaps" in html
     join(client, study)
-    for n in range(6):
-        task = next_task(client, study)
-        clock.advance(25)
-        client.post(f"/r/{study.slug}/task/{task.pk}/", {"choice-overall": str(n % 2), "events": ""})
+    answer_pairs(client, study, 6)
     assert Task.objects.filter(assignment__study=study, status=Task.Status.ACCEPTED).count() == 6
     html = rc.get(f"/results/{study.slug}/planner/").content.decode()
     assert "accepted answers so far (a pilot)" in html  # the Davidson fit of the pilot's pairs
