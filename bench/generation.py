@@ -6,9 +6,11 @@
 Prints, from one run:
 - text→motion (seq2seq + VQ decoder + features → joints), N samples: batched vs one at a time (the official
   scripts generate one text at a time), and an official-style one-at-a-time loop that re-projects the
-  attention keys/values of the text at every step as the official decoder does;
-- motion→text beam search (beam 2, max 30), N captions: batched vs one at a time, with the key/value cache vs
-  the official re-decoding of the whole prefix;
+  attention keys/values of the text at every step as the official decoder does and decodes each motion with
+  the released decoder layers (nn.Upsample, then Conv1d);
+- motion→text beam search (beam 2, max 30), N captions: batched vs one at a time with the key/value cache, and
+  the official translator (``Translator.translate_sentence``: one clip at a time, the whole prefix re-decoded
+  and every position projected to the vocabulary at each step), whose captions must equal the batched ones;
 - the FLOPs of each run (counted by torch.utils.flop_counter on the batched run) next to the fp32 matrix-
   multiply rate measured here, i.e. how far each run is from this machine's limit.
 - T2M-GPT text→motion (GPT sampling + VQ-VAE decoder + features → joints), N samples: batched with the
@@ -101,9 +103,19 @@ def t2m_official_style(t2m, vq, mean, std, embs, lens, seed=0):
             probs[:, n:] = 0
             token = torch.multinomial(probs, 1, generator=gen)[:, 0]
             ids.append(token.item())
-        feats = decoding.tokens_to_features(vq, [ids], mean, std)
-        out.append(features_to_joints(feats[0]))
+        out.append(features_to_joints(official_vq_decode(vq, ids, mean, std)))
     return out
+
+
+@torch.no_grad()
+def official_vq_decode(vq, ids, mean, std):
+    """The official decode of one motion: codebook vectors through ``VQDecoderV3``'s layers as released
+    (nn.Upsample, then Conv1d), de-normalised."""
+    from worker.motion.dataset import denormalise
+
+    z = vq.quantizer.get_codebook_entry(torch.tensor([ids])).permute(0, 2, 1)
+    x = vq.vq_decoder.main(z).permute(0, 2, 1)[0].numpy()
+    return denormalise(x, mean, std).astype(np.float32)
 
 
 # --- T2M-GPT text → motion -------------------------------------------------------------------------------
@@ -199,6 +211,44 @@ def m2t_one_at_a_time(m2t, tokens, cached=True):
     return [decoding.captions(m2t, [t], method="beam", beam_size=2, max_len=30, cached=cached)[0] for t in tokens]
 
 
+@torch.no_grad()
+def m2t_official(m2t, tokens, beam: int = 2, max_len: int = 30, alpha: float = 0.7):
+    """TM2T's ``Translator.translate_sentence`` as released, one clip at a time: the beams' whole prefix
+    decoded again at every step, every position projected to the vocabulary and soft-maxed
+    (``_model_decode``), the last position's top-k taken from the probabilities, the log taken of those; stop
+    when every beam holds eos; the caller strips sos and eos."""
+    from worker.tm2t.motion2text import TEXT_EOS, TEXT_SOS, pad_mask, subsequent_mask
+
+    cfg, out = m2t.cfg, []
+    for t in tokens:
+        src = decoding.motion_source([t], cfg.n_codes, "cpu")
+        src_mask = pad_mask(src, cfg.src_pad)
+        enc = m2t.encoder(src, src_mask)
+
+        def decode(seq, enc, src_mask=src_mask):
+            return torch.softmax(m2t.trg_word_prj(m2t.decoder(seq, subsequent_mask(seq), enc, src_mask)), -1)
+
+        p, i = decode(torch.tensor([[TEXT_SOS]]), enc)[:, -1].topk(beam)
+        scores = torch.log(p).view(beam)
+        gen = torch.full((beam, max_len), cfg.trg_pad, dtype=torch.long)
+        gen[:, 0], gen[:, 1] = TEXT_SOS, i[0]
+        enc = enc.repeat(beam, 1, 1)
+        len_map = torch.arange(1, max_len + 1)[None]
+        for step in range(2, max_len):
+            p2, i2 = decode(gen[:, :step], enc)[:, -1].topk(beam)
+            scores, idx = (torch.log(p2).view(beam, -1) + scores.view(beam, 1)).view(-1).topk(beam)
+            rows, cols = idx // beam, idx % beam
+            gen[:, :step] = gen[rows, :step]
+            gen[:, step] = i2[rows, cols]
+            eos = gen == TEXT_EOS
+            seq_lens, _ = len_map.masked_fill(~eos, max_len).min(1)
+            if (eos.sum(1) > 0).sum().item() == beam:
+                break
+        best = scores.div(seq_lens.float() ** alpha).argmax().item()
+        out.append(gen[best][: seq_lens[best]].tolist()[1:-1])
+    return out
+
+
 def print_rows(rows, rate: float) -> None:
     print(f"\n{'run':<72} {'seconds':>8} {'× slower':>9} {'GFLOP/s':>8} {'× limit':>8}")
     for name, seconds, done, useful, base in rows:
@@ -284,21 +334,27 @@ def main() -> None:
     tokens = [rng.integers(0, 1024, size=int(m)).tolist() for m in rng.integers(10, 50, size=n)]
     caps, t_cached = timed(lambda: m2t_batched(m2t, tokens))
     f_cached = flops(lambda: m2t_batched(m2t, tokens))
-    _, t_uncached = timed(lambda: m2t_batched(m2t, tokens, cached=False))
-    f_uncached = flops(lambda: m2t_batched(m2t, tokens, cached=False))
+    # the batched prefix re-decoding, on the official subset and scaled (at n = 300 it alone takes minutes)
+    _, t_uncached = timed(lambda: m2t_batched(m2t, tokens[:subset], cached=False))
+    t_uncached *= n / subset
+    f_uncached = flops(lambda: m2t_batched(m2t, tokens[:subset], cached=False)) * n / subset
     _, t_cached_single = timed(lambda: m2t_one_at_a_time(m2t, tokens[:single]))
     t_cached_single *= n / single
-    _, t_official = timed(lambda: m2t_one_at_a_time(m2t, tokens[:subset], cached=False))
+    official_caps, t_official = timed(lambda: m2t_official(m2t, tokens[:subset]))
     t_official *= n / subset
+    f_official = flops(lambda: m2t_official(m2t, tokens[:subset])) * n / subset
+    if official_caps != caps[:subset]:
+        raise SystemExit("the official translator and the batched beam search disagree: a bug, not a timing")
     words = sum(len(c) for c in caps)
     print(f"motion→text beam 2: {n} captions, {words / n:.0f} words each; "
           f"{f_cached / 1e12:.2f} TFLOP with the cache, {f_uncached / 1e12:.2f} TFLOP re-decoding the prefix")
     report("m2t batched, cached", t_cached, f_cached, f_cached)
-    report("m2t batched, uncached", t_uncached, f_uncached, f_cached, t_cached)
+    report(f"m2t batched, uncached (measured on {subset}, ×{n / subset:g})", t_uncached, f_uncached, f_cached,
+           t_cached)
     report(f"m2t one at a time, cached (measured on {single}, ×{n / single:g})", t_cached_single, f_cached, f_cached,
            t_cached)
-    report(f"m2t one at a time, uncached = official (measured on {subset}, ×{n / subset:g})", t_official,
-           f_uncached, f_cached, t_cached)
+    report(f"m2t official translator, one at a time (measured on {subset}, ×{n / subset:g})", t_official,
+           f_official, f_cached, t_cached)
 
     print_rows(rows, rate)
     t2m_limit = t_batch / (f_t2m / (rate * 1e9))

@@ -215,7 +215,19 @@ class KVCache:
         if memory_rows is not None:
             mem = [(k.index_select(0, memory_rows), v.index_select(0, memory_rows)) for k, v in mem]
             mask = mask.index_select(0, memory_rows)
-        slf, spare, t = [], [], self.length
+        t = self.length
+        if memory_rows is None and group in (None, self.group) and self.slf and len(rows) == len(self.slf[0][0]):
+            # Beam search's usual step: every decoder row stays, some take another beam's history. Only the
+            # rows whose source differs are copied, in place (the gather reads all sources before writing).
+            moved = (rows != torch.arange(len(rows), device=rows.device)).nonzero()[:, 0]
+            if len(moved):
+                src = rows[moved]
+                for k, v in self.slf:
+                    k[moved, :, :t] = k[src, :, :t]
+                    v[moved, :, :t] = v[src, :, :t]
+            slf, self.slf = self.slf, None  # its buffers now belong to the new state
+            return KVCache(mem, mask, self.group, slf, t, self.spare)
+        slf, spare = [], []
         for i, (k, v) in enumerate(self.slf):
             if self.spare and self.spare[i][0].shape[0] >= len(rows):
                 dk, dv = (b[: len(rows)] for b in self.spare[i])

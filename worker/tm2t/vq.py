@@ -228,5 +228,8 @@ class VQTokenizer(nn.Module):
     @torch.no_grad()
     def decode(self, ids: torch.Tensor, lengths: torch.Tensor | None = None) -> torch.Tensor:
         """Token ids (B, N) (codes only) → normalised features (B, N * unit_length, dim_pose).
-        ``lengths`` in tokens; rows are decoded exactly as if alone, frames past a row's end are zero."""
-        return self.vq_decoder(self.quantizer.get_codebook_entry(ids), lengths)
+        ``lengths`` in tokens; rows are decoded exactly as if alone, frames past a row's end are zero. Runs the
+        decoder's inference form (vq_fast.py: the same function with fewer multiplications)."""
+        from .vq_fast import FastDecoder  # vq_fast builds on this module's layers
+
+        return FastDecoder.for_tokenizer(self)(ids, lengths)

@@ -1,0 +1,178 @@
+"""The tokenizer decoder's inference path: the same function as ``VQDecoder`` (the official layers) with about
+40 % fewer multiplications, for generation, where the decoder is most of text→motion's work.
+
+Three exact rewrites (equal in real arithmetic; in float32 they differ from the layer-by-layer result by
+rounding only, ~1e-6 relative, which tests/unit/tm2t/test_tm2t_vq_fast.py bounds against the official layers):
+
+- The first convolution sees codebook vectors, so it is a table lookup: per tap k, ``E · W_kᵀ`` for every code,
+  made once per set of weights; the layer becomes three gathers and two additions.
+- The other kernel-3 convolutions use Winograd's F(4,3): each four outputs from six products of transformed
+  inputs and filters instead of twelve (1.5 GEMM columns per output instead of 3).
+- A nearest ×2 up-sampling followed by a kernel-3 convolution is the convolution's three taps applied once to
+  the low-resolution input (one GEMM), then shifted and summed: output 2t = w0·x[t-1] + (w1+w2)·x[t], output
+  2t+1 = (w0+w1)·x[t] + w2·x[t+1] (3 products per input column; the doubled input would cost 6).
+
+Everything here is time-major (B, T, C), the GEMMs' natural layout, so no transposes; rows of different lengths
+are exact as in ``vq.py``: every layer's output is zeroed past each row's own length.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .vq import ResBlock, VQTokenizer
+
+LEAK = 0.2  # the decoder's LeakyReLU slope (official)
+
+
+def _mask(x: torch.Tensor, lengths: torch.Tensor | None) -> torch.Tensor:
+    """Zero the steps of (B, T, C) at or past each row's length."""
+    if lengths is None or bool((lengths >= x.shape[1]).all()):
+        return x
+    keep = torch.arange(x.shape[1], device=x.device)[None, :] < lengths[:, None]
+    return x * keep[:, :, None].to(x.dtype)
+
+
+# Winograd F(4,3) (Lavin & Gray 2016, interpolation points 0, ±1, ±2, ∞): four outputs of a 3-tap filter
+# from six products. Y = Aᵀ[(G·g) ⊙ (Bᵀ·d)] for an input tile d of six steps.
+_BT = torch.tensor([[4, 0, -5, 0, 1, 0], [0, -4, -4, 1, 1, 0], [0, 4, -4, -1, 1, 0],
+                    [0, -2, -1, 2, 1, 0], [0, 2, -1, -2, 1, 0], [0, 4, 0, -5, 0, 1]], dtype=torch.float64)
+_G = torch.tensor([[1 / 4, 0, 0], [-1 / 6, -1 / 6, -1 / 6], [-1 / 6, 1 / 6, -1 / 6],
+                   [1 / 24, 1 / 12, 1 / 6], [1 / 24, -1 / 12, 1 / 6], [0, 0, 1]], dtype=torch.float64)
+_AT = torch.tensor([[1, 1, 1, 1, 1, 0], [0, 1, -1, 2, -2, 0], [0, 1, 1, 4, 4, 0], [0, 1, -1, 8, -8, 1]],
+                   dtype=torch.float64)
+TILE = 4  # outputs per tile
+_BIAS_TAP = 1  # Aᵀ's column 1 is all ones: a bias added to product 1 reaches every output of the tile once
+
+
+class WinogradConv:
+    """A kernel-3, stride-1, padding-1 Conv1d in F(4,3) form: the filters transformed once (made in float64,
+    stored in the weights' dtype), six GEMMs of a quarter of the steps each (1.5 GEMM columns an output instead
+    of 3); the input and output transforms are two small matrix products over the tiles."""
+
+    def __init__(self, conv: nn.Conv1d):
+        w = conv.weight.detach().double()  # (C_out, C_in, 3)
+        self.filters = torch.einsum("jk,ock->jco", _G, w).to(conv.weight.dtype).contiguous()  # (6, C_in, C_out)
+        bias = torch.zeros(6, 1, w.shape[0], dtype=conv.weight.dtype)
+        bias[_BIAS_TAP, 0] = conv.bias.detach()
+        self.bias = bias
+        self.bt = _BT.to(conv.weight.dtype)
+        self.at = _AT.to(conv.weight.dtype)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """Time-major x (B, T, C_in) → (B, T, C_out)."""
+        b, t, c = x.shape
+        p = -(-t // TILE)
+        xp = F.pad(x, (0, 0, 1, TILE * p - t + 1))  # the padding, plus the last tile's missing steps
+        tiles = torch.stack([xp[:, j: j + TILE * p: TILE] for j in range(TILE + 2)])  # (6, B, P, C_in)
+        v = (self.bt @ tiles.view(TILE + 2, -1)).view(TILE + 2, b * p, c)
+        m = torch.baddbmm(self.bias, v, self.filters)  # (6, B·P, C_out)
+        y = (self.at @ m.view(TILE + 2, -1)).view(TILE, b, p, -1)
+        out = y.permute(1, 2, 0, 3).reshape(b, TILE * p, -1)
+        return out if TILE * p == t else out[:, :t]
+
+
+def upsample_taps(conv: nn.Conv1d) -> torch.Tensor:
+    """The three taps of a kernel-3 convolution side by side: (C_in, 3·C_out), one GEMM for all of them."""
+    return torch.cat([conv.weight[..., k].t() for k in range(3)], 1).contiguous()
+
+
+def upsample_conv3(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """conv(Upsample(×2, nearest)(x)) for a kernel-3/padding-1 convolution, time-major: (B, T, C_in) →
+    (B, 2T, C_out). a, u, d = the taps w0, w1, w2 applied to x; output 2t = a[t-1] + u[t] + d[t], output
+    2t+1 = a[t] + u[t] + d[t+1] (zero outside the input, as the padding of the doubled input)."""
+    b, t, _ = x.shape
+    a, u, d = (x @ taps).chunk(3, -1)
+    a_prev = F.pad(a, (0, 0, 1, 0))[:, :t]
+    d_next = F.pad(d, (0, 0, 0, 1))[:, 1:]
+    return (torch.stack([a_prev + d, a + d_next], 2) + (u + bias)[:, :, None]).view(b, 2 * t, -1)
+
+
+class FastDecoder:
+    """``VQDecoder``'s layers in the forms above, made from one set of weights. ``for_tokenizer`` keeps one per
+    tokenizer and makes it again when any weight changed (training, load_state_dict)."""
+
+    def __init__(self, vq: VQTokenizer):
+        layers = list(vq.vq_decoder.main)
+        codes = vq.quantizer.embedding.weight
+        self.codes = codes
+        self.steps: list[tuple] = []
+        i = 0
+        first = layers[0]
+        if isinstance(first, nn.Conv1d):  # an input convolution (dim_code != hidden): a lookup
+            self.steps.append(("lookup", _code_taps(codes, first), first.bias))
+            i = 1
+        elif isinstance(first, ResBlock):  # the first block's first convolution: a lookup
+            conv = first.model[0]
+            self.steps.append(("block_lookup", _code_taps(codes, conv), conv.bias, WinogradConv(first.model[2])))
+            i = 1
+        while i < len(layers):
+            layer = layers[i]
+            if isinstance(layer, ResBlock):
+                c1, c2 = layer.model[0], layer.model[2]
+                self.steps.append(("block", WinogradConv(c1), WinogradConv(c2)))
+            elif isinstance(layer, nn.Upsample):  # with the convolution after it
+                conv = layers[i + 1]
+                self.steps.append(("upsample", upsample_taps(conv), conv.bias))
+                i += 1
+            elif isinstance(layer, nn.Conv1d):
+                self.steps.append(("conv", WinogradConv(layer)))
+            elif isinstance(layer, nn.LeakyReLU):
+                self.steps.append(("leaky",))
+            else:
+                raise TypeError(f"no fast form for decoder layer {layer!r}")
+            i += 1
+
+    @staticmethod
+    def for_tokenizer(vq: VQTokenizer) -> FastDecoder:
+        key = tuple((p.data_ptr(), p._version) for p in vq.parameters())
+        cached = getattr(vq, "_fast_decoder", None)
+        if cached is None or cached[0] != key:
+            with torch.no_grad():
+                cached = (key, FastDecoder(vq))
+            object.__setattr__(vq, "_fast_decoder", cached)  # not a submodule, not in the state_dict
+        return cached[1]
+
+    @torch.no_grad()
+    def __call__(self, ids: torch.Tensor, lengths: torch.Tensor | None = None) -> torch.Tensor:
+        """Token ids (B, N) → normalised features (B, N · 2**n_down, dim_pose), as ``VQDecoder`` on their codebook
+        vectors; ``lengths`` in tokens."""
+        x = None
+        for step in self.steps:
+            kind = step[0]
+            if kind in ("lookup", "block_lookup"):
+                h = _mask(_lookup_conv(ids, lengths, step[1], step[2]), lengths)
+                if kind == "lookup":
+                    x = h
+                else:  # a residual block on the codebook vectors themselves
+                    z = _mask(self.codes[ids], lengths)
+                    x = z + _mask(step[3](F.leaky_relu_(h, LEAK)), lengths)
+            elif kind == "block":
+                h = _mask(F.leaky_relu_(step[1](x), LEAK), lengths)
+                x = x + _mask(step[2](h), lengths)
+            elif kind == "upsample":
+                lengths = None if lengths is None else lengths * 2
+                x = _mask(upsample_conv3(x, step[1], step[2]), lengths)
+            elif kind == "conv":
+                x = _mask(step[1](x), lengths)
+            else:  # leaky: in place, a zero stays zero
+                x = F.leaky_relu_(x, LEAK)
+        return x
+
+
+def _code_taps(codes: torch.Tensor, conv: nn.Conv1d) -> torch.Tensor:
+    """(3, n_codes + 1, C_out): each tap of ``conv`` applied to every codebook vector, plus a zero row that
+    stands for the zero padding and the steps past a row's end."""
+    taps = torch.einsum("nc,ock->kno", codes, conv.weight)
+    return torch.cat([taps, taps.new_zeros(3, 1, taps.shape[-1])], 1).contiguous()
+
+
+def _lookup_conv(ids: torch.Tensor, lengths: torch.Tensor | None, taps: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """A kernel-3 convolution of the codebook vectors of ``ids`` (B, N) from the tap tables: (B, N, C_out)."""
+    zero = taps.shape[1] - 1
+    if lengths is not None:
+        past = torch.arange(ids.shape[1], device=ids.device)[None, :] >= lengths[:, None]
+        ids = ids.masked_fill(past, zero)
+    padded = F.pad(ids, (1, 1), value=zero)
+    return taps[0][padded[:, :-2]] + taps[1][padded[:, 1:-1]] + taps[2][padded[:, 2:]] + bias
