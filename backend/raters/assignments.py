@@ -5,7 +5,16 @@ from django.db.models import Q
 
 from backend.raters import clock, providers
 from backend.raters.models import Assignment, Rater, Task
-from backend.raters.pool import PENDING, create_next, expire_due, plan
+from backend.raters.pool import (
+    PENDING,
+    SlotTaken,
+    assignment_tasks,
+    create_next,
+    expire_due,
+    lock_assignment,
+    plan,
+    task_of,
+)
 from backend.raters.qualification import qualification_step
 from backend.studies.models import Study
 
@@ -32,38 +41,55 @@ def finish(assignment: Assignment, status: str, now=None) -> None:
     assignment.save(update_fields=["status", "completed_at", "completion_code"])
 
 
+# A decision that found its locked item full is taken again; each try sees that item full, so this bound is
+# never reached in practice (it would take this many raters taking a last slot under this rater's feet).
+DECISION_TRIES = 50
+
+
 def current_task(assignment: Assignment, study: Study | None = None) -> Task | None:
     """The task this rater should see now (creating it if needed), or None when the assignment is over,
     in which case its status says why (completed, failed attention, not qualified). `study`: the
     assignment's study as the request already has it (else it is fetched)."""
     expire_due(assignment.study_id)
-    with transaction.atomic():
-        # One decision at a time per rater (a double-clicked /next/ waits for the first); the item slot is
-        # locked by pool.claim_slot, so raters of the same study never wait for each other here.
-        assignment = (Assignment.objects.select_for_update(of=("self",)).select_related("rater")
-                      .get(pk=assignment.pk))
-        if study is None or study.pk != assignment.study_id:
-            study = Study.objects.get(pk=assignment.study_id)
-        assignment.study = study
-        if assignment.status != Assignment.Status.ACTIVE or assignment.consented_at is None:
+    if study is None or study.pk != assignment.study_id:
+        study = Study.objects.get(pk=assignment.study_id)
+    assignment.study = study
+    for _ in range(DECISION_TRIES):
+        try:
+            with transaction.atomic():
+                return _decide(assignment, study)
+        except SlotTaken:
+            continue  # rolled back, which released the full item's lock: rank the open items again
+    raise RuntimeError(f"no free slot claimed in {DECISION_TRIES} tries")
+
+
+def _decide(assignment: Assignment, study: Study) -> Task | None:
+    # One decision at a time per rater (a double-clicked /next/ waits for the first); the item slot is locked
+    # by pool.claim_slot, so raters of the same study never wait for each other here.
+    state = lock_assignment(assignment.pk)
+    if state is None:
+        return None
+    assignment.status, consented = state
+    if assignment.status != Assignment.Status.ACTIVE or not consented:
+        return None
+    now = clock.now()
+    rows = assignment_tasks(assignment.pk)  # after the lock: sees what the previous decision committed
+    pending = next((r for r in rows if r.status == PENDING), None)
+    if pending:
+        return task_of(pending, assignment)
+    if study.requires_qualification:
+        state = qualification_step(assignment, study, now)
+        if isinstance(state, Task):
+            return state
+        if state is False:
+            finish(assignment, Assignment.Status.NOT_QUALIFIED, now)
             return None
-        now = clock.now()
-        pending = assignment.tasks.filter(status=PENDING).order_by("position").first()
-        if pending:
-            return pending
-        if study.requires_qualification:
-            state = qualification_step(assignment, study, now)
-            if isinstance(state, Task):
-                return state
-            if state is False:
-                finish(assignment, Assignment.Status.NOT_QUALIFIED, now)
-                return None
-        task = None
-        if study.status == Study.Status.LIVE:
-            task = create_next(assignment, study, now)
-        if task is None:
-            finish(assignment, Assignment.Status.COMPLETED, now)
-        return task
+    task = None
+    if study.status == Study.Status.LIVE:
+        task = create_next(assignment, study, now, rows)
+    if task is None:
+        finish(assignment, Assignment.Status.COMPLETED, now)
+    return task
 
 
 def progress(task: Task) -> dict:

@@ -17,7 +17,9 @@ distractor) beside the others.
 Concurrency: a rater's request locks only that rater's assignment row and the one item row it is about to
 take a slot of (claimed with SKIP LOCKED, so raters of one study pass each other instead of queueing); the
 item's slots are recounted under its lock, which keeps exactly ratings_per_item distinct raters and the
-shifts. (SQLite has no row locks; there every writing transaction takes the database's write lock at BEGIN.)
+shifts. An item found full under its lock rolls the decision back (SlotTaken), so a request never holds two
+item locks. (SQLite has no row locks; there every writing transaction takes the database's write lock at
+BEGIN.)
 """
 import hashlib
 import math
@@ -25,15 +27,16 @@ import random
 import threading
 from collections import Counter
 from datetime import datetime, timedelta
+from typing import NamedTuple
 
 from django.conf import settings
-from django.db import transaction
+from django.db import connection
 from django.db.models import Count, Q
 
 from backend.raters import adaptive, answers, clock
 from backend.raters.models import Assignment, Task
 from backend.studies import protocols
-from backend.studies.models import Item, Study, System
+from backend.studies.models import Candidate, Item, Study, System
 
 MAX_CHECK_RATE = 0.5
 
@@ -78,8 +81,14 @@ def in_flight(now, prefix: str = "") -> Q:
 def base_order(item: Item, seed: int) -> list[int]:
     """The item's seeded random candidate order (candidate ids). Candidates merged into an identical one
     (backend/studies/duplicates.py) are not shown: the one they were merged into stands for them."""
-    ids = sorted(item.candidates.filter(merged_into__isnull=True).values_list("id", flat=True))
-    seeded_rng(seed, "order", item.pk).shuffle(ids)
+    return _seeded_order(sorted(item.candidates.filter(merged_into__isnull=True).values_list("id", flat=True)),
+                         seed, item.pk)
+
+
+def _seeded_order(ids: list[int], seed: int, item_id: int) -> list[int]:
+    """base_order from the item's shown candidate ids, sorted."""
+    ids = list(ids)
+    seeded_rng(seed, "order", item_id).shuffle(ids)
     return ids
 
 
@@ -125,18 +134,20 @@ def anchored_window(anchors: list[int], others: list[int], m: int, slot: int, se
     return shifted(shown, slot)
 
 
-def _anchors(item: Item) -> tuple[list[int], list[int]]:
+def _anchors(item_id: int) -> tuple[list[int], list[int]]:
     """(ground truth and distractor ids, the other shown ids) of an item, both in the item's base order."""
-    kinds = dict(item.candidates.filter(merged_into__isnull=True).values_list("id", "system__kind"))
+    kinds = dict(Candidate.objects.filter(item_id=item_id, merged_into__isnull=True).values_list("id", "system__kind"))
     special = [pk for pk in sorted(kinds) if kinds[pk] in (System.Kind.GROUND_TRUTH, System.Kind.ATTENTION)]
     return special, [pk for pk in sorted(kinds) if pk not in special]
 
 
-def _next_shift(item: Item, n: int, now, prefer=None) -> int:
+def _next_shift(item_id: int, n: int, now, prefer=None, used: Counter | None = None) -> int:
     """Rater slot k of an item gets cyclic shift k: the least-used shift among the item's live tasks,
     so a slot freed by a too-fast or rejected rating is refilled with the same shift. `prefer(slot)` (an
-    adaptive study's choice tasks) orders the least-used slots, highest first."""
-    used = Counter(Task.objects.filter(in_flight(now), item=item).values_list("shift", flat=True))
+    adaptive study's choice tasks) orders the least-used slots, highest first. `used`: the live tasks' shifts
+    when the caller has them (slot_state)."""
+    if used is None:
+        used = slot_state(item_id, now).used
     return min(range(n), key=lambda s: (used[s], -prefer(s) if prefer else 0.0, s))
 
 
@@ -167,90 +178,175 @@ def has_open_items(study: Study) -> bool:
             .filter(live__lt=study.ratings_per_item).exists())
 
 
-def _blocked_items(assignment: Assignment):
-    """Items this rater must not get: seen ones, their attention checks, and the sources of seen checks (and
-    those sources' other checks). A subquery of the caller's query, not a round trip of its own."""
-    seen = Task.objects.filter(assignment_id=assignment.pk).values("item_id")
-    sources = Item.objects.filter(id__in=seen, check_source__isnull=False).values("check_source_id")
-    return Item.objects.filter(Q(id__in=seen) | Q(id__in=sources) | Q(check_source_id__in=seen)
-                               | Q(check_source_id__in=sources)).values("id")
+# ---------------------------------------------------------------- the hand-out's statements
+# A hand-out runs in every submission (the answer names the next task). Its statements are small, and Django's
+# ORM spends about 1 ms of CPU building and reading each, more than the database spends running it
+# (docs/load.md), so the hot ones below are written out: plain SQL that PostgreSQL and SQLite both run (the
+# rater tests run on both). Table and column names are the models' (backend/raters/models.py,
+# backend/studies/models.py); the in-flight condition is in_flight()'s.
+
+_IN_FLIGHT = "(t.status = %s OR (t.status = %s AND (t.expires_at IS NULL OR t.expires_at > %s)))"
 
 
-def create_next(assignment: Assignment, study: Study, now) -> Task | None:
+def _in_flight_params(now) -> list:
+    return [ACCEPTED.value, PENDING.value, connection.ops.adapt_datetimefield_value(now)]
+
+
+def _rows(sql: str, params) -> list[tuple]:
+    with connection.cursor() as cursor:
+        cursor.execute(sql, params)
+        return cursor.fetchall()
+
+
+class TaskRow(NamedTuple):
+    """What a hand-out needs of each task of the assignment (assignment_tasks)."""
+
+    id: int
+    item_id: int
+    purpose: str
+    position: int
+    status: str
+    check_source_id: int | None  # the item's, when it is an attention check
+
+
+def lock_assignment(assignment_id: int) -> tuple[str, bool] | None:
+    """(status, consented) of the assignment, read after taking its row lock: one decision at a time per rater
+    (a double-clicked /next/ waits for the first). SQLite: BEGIN IMMEDIATE already holds the write lock."""
+    lock = " FOR UPDATE" if connection.vendor == "postgresql" else ""
+    rows = _rows(f"SELECT status, consented_at FROM raters_assignment WHERE id = %s{lock}", [assignment_id])
+    return (rows[0][0], rows[0][1] is not None) if rows else None
+
+
+def assignment_tasks(assignment_id: int) -> list[TaskRow]:
+    """The assignment's tasks by position, with their items' check sources: its pending task, how many it has
+    and which items it must not get, in one query. Under the assignment's lock (a statement after the lock sees
+    what the previous holder committed)."""
+    return [TaskRow(*r) for r in _rows(
+        "SELECT t.id, t.item_id, t.purpose, t.position, t.status, i.check_source_id FROM raters_task t "
+        "JOIN studies_item i ON i.id = t.item_id WHERE t.assignment_id = %s ORDER BY t.position", [assignment_id])]
+
+
+def task_of(row: TaskRow, assignment: Assignment) -> Task:
+    """The Task of a TaskRow without fetching it again; its other fields load when first read."""
+    task = Task.from_db(connection.alias, ["id", "assignment_id", "item_id", "purpose", "position", "status"],
+                        [row.id, assignment.pk, row.item_id, row.purpose, row.position, row.status])
+    task.assignment = assignment
+    return task
+
+
+def blocked_ids(rows: list[TaskRow]) -> set[int]:
+    """Items this rater must not get: seen ones and the sources of seen checks; the attention checks of these
+    items (check_source in the set) are left out too, by the callers' queries."""
+    return {r.item_id for r in rows} | {r.check_source_id for r in rows if r.check_source_id is not None}
+
+
+class SlotState(NamedTuple):
+    order: list[int]  # the item's shown candidates (ids, sorted; base_order shuffles them)
+    used: Counter  # shifts of its live tasks
+    live: int  # how many live tasks it has
+
+
+def slot_state(item_id: int, now) -> SlotState:
+    """An item's live tasks (their shifts) and its shown candidates, in one query. Run after the item's lock it
+    is the recount: a statement's snapshot sees what the lock's previous holder committed."""
+    rows = _rows(f"SELECT 0, t.shift FROM raters_task t WHERE t.item_id = %s AND {_IN_FLIGHT} "
+                 "UNION ALL SELECT 1, c.id FROM studies_candidate c WHERE c.item_id = %s AND c.merged_into_id IS NULL",
+                 [item_id, *_in_flight_params(now), item_id])
+    shifts = [v for kind, v in rows if kind == 0]
+    return SlotState(sorted(v for kind, v in rows if kind == 1), Counter(shifts), len(shifts))
+
+
+def create_next(assignment: Assignment, study: Study, now, rows: list[TaskRow] | None = None) -> Task | None:
     """The next rating or attention-check task of the assignment, or None when its work is done or the pool
-    has nothing left for this rater."""
-    counts = assignment.tasks.aggregate(all=Count("id"), work=Count("id", filter=~Q(purpose=Task.Purpose.QUIZ)))
-    done, position = counts["work"], counts["all"]  # the caller holds the assignment's row lock
+    has nothing left for this rater. `rows`: assignment_tasks, read under the assignment's lock (the caller
+    holds it). Raises SlotTaken when the item it locked proved full (the caller decides again)."""
+    rows = assignment_tasks(assignment.pk) if rows is None else rows
+    done, position = sum(1 for r in rows if r.purpose != Task.Purpose.QUIZ), len(rows)
     total, check_positions = plan(assignment)
     if done >= total:
         return None
-    blocked = _blocked_items(assignment)
+    blocked = blocked_ids(rows)
     if done in check_positions:
-        checks = (check_items(study).exclude(id__in=blocked)
+        checks = (check_items(study).exclude(id__in=blocked).exclude(check_source_id__in=blocked)
                   .annotate(uses=Count("tasks")).values_list("id", "uses"))
         if checks:
             pk = min(checks, key=lambda c: (c[1], seeded_hash(study.seed, assignment.pk, c[0])))[0]
-            return make_task(assignment, Item.objects.get(pk=pk), Task.Purpose.ATTENTION, now, position)
-    item = claim_slot(item_order(assignment, study, blocked, now), study.ratings_per_item, now)
-    return make_task(assignment, item, Task.Purpose.RATING, now, position) if item is not None else None
+            return make_task(assignment, pk, Task.Purpose.ATTENTION, now, position)
+    claimed = claim_slot(item_order(assignment, study, blocked, now), study.ratings_per_item, now)
+    if claimed is None:
+        return None
+    return make_task(assignment, claimed[0], Task.Purpose.RATING, now, position, claimed[1])
 
 
-def item_order(assignment: Assignment, study: Study, blocked, now) -> list[int]:
-    """The one choice of which item a rater gets next: the open items this rater may see (ids), best first."""
-    open_items = (regular_items(study).exclude(id__in=blocked)
-                  .annotate(live=Count("tasks", filter=in_flight(now, "tasks__")))
-                  .filter(live__lt=study.ratings_per_item).values_list("id", "live"))
+def item_order(assignment: Assignment, study: Study, blocked: set[int], now) -> list[int]:
+    """The one choice of which item a rater gets next: the open items this rater may see (ids), best first.
+    Open: a regular, non-gold item with fewer than ratings_per_item live tasks (regular_items, in_flight)."""
+    sql = ("SELECT i.id, COUNT(t.id) FROM studies_item i LEFT JOIN raters_task t ON t.item_id = i.id AND "
+           f"{_IN_FLIGHT} WHERE i.study_id = %s AND i.check_kind = '' AND i.is_gold = %s")
+    params = [*_in_flight_params(now), study.pk, False]
+    if blocked:
+        marks = ", ".join(["%s"] * len(blocked))
+        sql += f" AND i.id NOT IN ({marks}) AND (i.check_source_id IS NULL OR i.check_source_id NOT IN ({marks}))"
+        params += [*blocked, *blocked]
+    open_items = _rows(sql + " GROUP BY i.id HAVING COUNT(t.id) < %s", [*params, study.ratings_per_item])
     # Fewest accepted + in-flight ratings first; ties broken by a seeded per-rater hash, not by id. An adaptive
     # study with scores from a refit puts the items whose systems' intervals overlap most first
     # (backend/raters/adaptive.py); before its first refit the priorities are all 0.
-    open_items = list(open_items)
     priority = adaptive.item_priorities(study, [pk for pk, _ in open_items])
     return [pk for pk, _ in sorted(open_items, key=lambda c: (-priority[c[0]], c[1],
                                                               seeded_hash(study.seed, assignment.pk, c[0])))]
 
 
-def claim_slot(ranked: list[int], k: int, now) -> Item | None:
-    """Lock the first item of `ranked` (ids, best first) that still has a free slot, inside the caller's
-    transaction. Items another rater is claiming right now are skipped; when every one is, wait for them in
-    turn. The count runs after the lock, so it sees what the previous holder committed. A full item's lock
-    is released at once (its savepoint is rolled back), so a request holds at most one item lock and two
-    requests can never wait for each other's items."""
-    for skip_locked in (True, False):
-        for pk in ranked:
-            try:
-                with transaction.atomic():
-                    # NO KEY UPDATE: does not block the foreign-key checks of tasks inserted for other items.
-                    item = Item.objects.select_for_update(skip_locked=skip_locked, no_key=True).filter(pk=pk).first()
-                    if item is None:
-                        continue
-                    if Task.objects.filter(in_flight(now), item_id=pk).count() >= k:
-                        raise _Full
-            except _Full:
-                continue
-            return item
-    return None
+class SlotTaken(Exception):
+    """The item locked for this hand-out proved full: another rater took its last slot after the items were
+    ranked. The caller rolls its transaction back, which releases the lock, and decides again."""
 
 
-class _Full(Exception):
-    """The claimed item has no free slot: roll its savepoint back, releasing the lock."""
+def claim_slot(ranked: list[int], k: int, now) -> tuple[int, SlotState] | None:
+    """Lock the first item of `ranked` (ids, best first) that no other rater is claiming right now (SKIP
+    LOCKED), or, when every one is, wait for the best; then recount its live tasks under the lock, which sees
+    what the previous holder committed, and return (item id, its slot_state). Inside the caller's transaction.
+
+    A request holds at most one item lock: an item found full raises SlotTaken instead of trying the next one
+    under the same transaction, so two requests can never wait for each other's items (no deadlocks), and no
+    savepoint is needed on the way that succeeds. SQLite has no row locks: there the transaction's BEGIN
+    IMMEDIATE holds the database's write lock, and the recount alone decides."""
+    if not ranked:
+        return None
+    pk = ranked[0]
+    if connection.vendor == "postgresql":
+        # NO KEY UPDATE: does not block the foreign-key checks of tasks inserted for other items.
+        pk = next((pk for pk in ranked if _rows("SELECT id FROM studies_item WHERE id = %s "
+                                                 "FOR NO KEY UPDATE SKIP LOCKED", [pk])), None)
+        if pk is None:  # every open item is being claimed: wait for the best one's holder
+            pk = ranked[0]
+            _rows("SELECT id FROM studies_item WHERE id = %s FOR NO KEY UPDATE", [pk])
+    state = slot_state(pk, now)
+    if state.live >= k:
+        raise SlotTaken
+    return pk, state
 
 
-def make_task(assignment: Assignment, item: Item, purpose: str, now, position: int | None = None) -> Task:
-    """`position`: the assignment's number of tasks so far, when the caller has counted them."""
+def make_task(assignment: Assignment, item: Item | int, purpose: str, now, position: int | None = None,
+              state: SlotState | None = None) -> Task:
+    """`item`: the item or its id. `position`: the assignment's number of tasks so far, when the caller has
+    counted them; `state`: the item's slot_state, when the caller has read it under the item's lock."""
     study = assignment.study
-    order = base_order(item, study.seed)
+    item_id = getattr(item, "pk", item)
+    state = slot_state(item_id, now) if state is None else state
+    order = _seeded_order(state.order, study.seed, item_id)
     if answers.is_choice(study):
-        return _make_choice_task(assignment, item, purpose, now, order, position)
+        return _make_choice_task(assignment, item_id, purpose, now, order, position, state)
     if purpose == Task.Purpose.QUIZ:
         shift = 0
-        seeded_rng(study.seed, "quiz", assignment.pk, item.pk).shuffle(order)
+        seeded_rng(study.seed, "quiz", assignment.pk, item_id).shuffle(order)
         expires = None  # the quiz holds no pool slot
     else:
-        shift = _next_shift(item, len(order), now)
+        shift = _next_shift(item_id, len(order), now, used=state.used)
         order = shifted(order, shift)
         expires = now + timedelta(minutes=study.assignment_timeout_minutes)
     position = assignment.tasks.count() if position is None else position
-    return Task.objects.create(assignment=assignment, item=item, purpose=purpose, position=position,
+    return Task.objects.create(assignment=assignment, item_id=item_id, purpose=purpose, position=position,
                                shown_order=order, shift=shift, expires_at=expires)
 
 
@@ -262,34 +358,34 @@ def preview_order(study: Study, item: Item, purpose: str) -> list[int]:
     m = protocols.shown_per_task(study, len(order))
     if purpose == Task.Purpose.RATING:
         return choice_window(order, m, 0, (study.seed, "order", item.pk))
-    anchors, others = _anchors(item)
+    anchors, others = _anchors(item.pk)
     return anchored_window(anchors, [pk for pk in order if pk in others], m, 0, (study.seed, "check", item.pk))
 
 
-def _make_choice_task(assignment: Assignment, item: Item, purpose: str, now, order: list[int],
-                      position: int | None) -> Task:
+def _make_choice_task(assignment: Assignment, item_id: int, purpose: str, now, order: list[int],
+                      position: int | None, state: SlotState) -> Task:
     """make_task for the pairwise and best-of-N protocols: which m candidates the task shows, and where."""
     study = assignment.study
     m = protocols.shown_per_task(study, len(order))
     expires = now + timedelta(minutes=study.assignment_timeout_minutes)
     if purpose == Task.Purpose.RATING:
-        parts = (study.seed, "order", item.pk)
+        parts = (study.seed, "order", item_id)
         scores = adaptive.candidate_scores(study, order)  # empty unless adaptive and refitted
         prefer = (lambda slot: sum(scores[c] for c in choice_window(order, m, slot, parts))) if scores else None
-        shift = _next_shift(item, choice_slots(len(order), m, study.ratings_per_item), now, prefer)
+        shift = _next_shift(item_id, choice_slots(len(order), m, study.ratings_per_item), now, prefer, state.used)
         shown = choice_window(order, m, shift, parts)
     else:  # a check shows its distractor and the ground truth; a quiz question its ground truth
-        anchors, others = _anchors(item)
+        anchors, others = _anchors(item_id)
         others = [pk for pk in order if pk in others]
         if purpose == Task.Purpose.QUIZ:
             shift, expires = 0, None  # the quiz holds no pool slot
-            seeded_rng(study.seed, "quiz", assignment.pk, item.pk).shuffle(others)
-            shown = anchored_window(anchors, others, m, 0, (study.seed, "quiz", assignment.pk, item.pk))
+            seeded_rng(study.seed, "quiz", assignment.pk, item_id).shuffle(others)
+            shown = anchored_window(anchors, others, m, 0, (study.seed, "quiz", assignment.pk, item_id))
         else:
-            shift = _next_shift(item, max(m, study.ratings_per_item), now)
-            shown = anchored_window(anchors, others, m, shift, (study.seed, "check", item.pk))
+            shift = _next_shift(item_id, max(m, study.ratings_per_item), now, used=state.used)
+            shown = anchored_window(anchors, others, m, shift, (study.seed, "check", item_id))
     position = assignment.tasks.count() if position is None else position
-    return Task.objects.create(assignment=assignment, item=item, purpose=purpose, position=position,
+    return Task.objects.create(assignment=assignment, item_id=item_id, purpose=purpose, position=position,
                                shown_order=shown, shift=shift, expires_at=expires)
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from django.db import connection
 
-from backend.raters import assignments, providers
+from backend.raters import assignments, pool, providers
 from backend.raters.models import Task
 from tests.fixtures.studies import live_study
 
@@ -83,6 +83,29 @@ def test_whole_assignments_at_once_keep_exactly_k_distinct_raters_and_the_shifts
     assert not Task.objects.filter(status=Task.Status.PENDING).exists()
 
 
+@pytest.mark.django_db
+@pytest.mark.postgres
+def test_an_item_found_full_under_its_lock_is_given_up_and_the_choice_made_again(monkeypatch):
+    """The race the recount is for: the items were ranked before another rater took an item's last slot. The
+    locked item proves full, the decision is rolled back (its lock released) and made again; nothing is
+    over-filled. Forced here by ranking a full item first once."""
+    study = live_study(n_items=3, ratings_per_item=1, items_per_assignment=1)
+    first, second = (assignments.start_assignment(study, providers.Identity("inhouse", f"anon-{k}"), consent=True)
+                     for k in range(2))
+    full = assignments.current_task(first).item_id
+    real, calls = pool.item_order, []
+
+    def stale_order(*args):
+        calls.append(1)
+        ranked = real(*args)
+        return [full, *ranked] if len(calls) == 1 else ranked  # the first ranking still has `full` open
+
+    monkeypatch.setattr(pool, "item_order", stale_order)
+    task = assignments.current_task(second)
+    assert len(calls) == 2 and task.item_id != full
+    assert Task.objects.filter(item_id=full).count() == 1 and Task.objects.filter(assignment=second).count() == 1
+
+
 SQLITE_SCRIPT = textwrap.dedent("""
     import threading
     import django
@@ -90,7 +113,7 @@ SQLITE_SCRIPT = textwrap.dedent("""
     from django.core.management import call_command
     call_command("migrate", verbosity=0)
     from django.db import connection
-    from backend.raters import assignments, providers
+    from backend.raters import assignments, pool, providers
     from backend.raters.models import Task
     from tests.fixtures.studies import live_study
 

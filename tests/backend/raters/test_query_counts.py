@@ -18,10 +18,13 @@ from .helpers import gt_first, join
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
 TASK_PAGE = 5  # session, the rater's task with its assignment, rater and study, first served, progress, candidates
-NEXT_PENDING = 7  # study, session, assignment, its lock (savepoint, SELECT … FOR UPDATE, release), the pending task
-NEXT_NEW = 16  # … plus choosing and claiming an item and inserting the task (backend/raters/pool.py)
+NEXT_PENDING = 7  # study, session, assignment, its lock (savepoint, SELECT … FOR UPDATE, release), its tasks
+# … then the open items ranked, the best one locked (SKIP LOCKED), its live tasks and candidates (one query: the
+# recount, the shift and the base order) and the INSERT (backend/raters/pool.py); no savepoint per item
+NEXT_NEW = 11
 DONE = 4  # study, session, assignment, its tasks counted by status (one query)
-SUBMIT = 16  # session, task (with its study), the UPDATE, then the next task as /next/ would choose it
+SUBMIT = 11  # session, task (with its study), the UPDATE, then the next task as /next/ would choose it (8 more)
+SUBMIT_LAST = 8  # the assignment's last: its lock and tasks, then the assignment marked completed
 
 
 def _task_id(url: str) -> int:
@@ -29,10 +32,11 @@ def _task_id(url: str) -> int:
 
 
 @pytest.fixture
-def rater(client):
+def rater(client, settings):
+    settings.RATER_EXPIRY_INTERVAL = 3600  # the tests' clock moves 5 s a task: no expiry run in the counts below
     study = live_study(n_items=6, items_per_assignment=3, min_seconds=1)
     join(client, study)
-    pool.expire_due(study)  # expiry runs at most once per interval: not in the counts below
+    pool.expire_due(study)
     return client
 
 
@@ -57,20 +61,23 @@ def test_a_task_costs_two_requests(rater, django_assert_max_num_queries):
     """Page, submission, page, submission…: no hop through /next/ between tasks, and the last answer opens the
     completion page."""
     url = rater.get("/r/s1/next/")["Location"]
-    seen = []
-    with CaptureQueriesContext(connection) as queries:
-        while "/task/" in url:
+    seen, counts = [], []
+    while "/task/" in url:
+        with CaptureQueriesContext(connection) as queries:
             page = rater.get(url)
-            assert page.status_code == 200
-            seen.append(_task_id(url))
-            ranking = gt_first(Task.objects.get(pk=seen[-1]))
-            clock.advance(5)
+        counts.append(len(queries))
+        assert page.status_code == 200
+        seen.append(_task_id(url))
+        ranking = gt_first(Task.objects.get(pk=seen[-1]))
+        clock.advance(5)
+        with CaptureQueriesContext(connection) as queries:
             response = rater.post(url, {"ranking": ranking, "events": ""})
-            assert response.status_code == 302 and response["X-Submission-Outcome"] == "accepted"
-            url = response["Location"]
+        counts.append(len(queries))
+        assert response.status_code == 302 and response["X-Submission-Outcome"] == "accepted"
+        url = response["Location"]
     assert url == "/r/s1/done/" and len(seen) == 3
     assert Task.objects.filter(pk__in=seen, status=Task.Status.ACCEPTED).count() == 3
-    assert len(queries) <= 3 * (TASK_PAGE + 1 + SUBMIT)  # + the test's own lookup of each task
+    assert sum(counts) <= 3 * TASK_PAGE + 2 * SUBMIT + SUBMIT_LAST, counts
     with django_assert_max_num_queries(DONE):
         done = rater.get(url)
     assert done.status_code == 200 and done.context["counts"]["accepted"] == 3
