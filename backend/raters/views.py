@@ -21,7 +21,7 @@ from django.urls import reverse
 from django.views.decorators.http import require_POST
 
 from backend.dbretry import idempotent
-from backend.raters import answers, assignments, pool, providers, qualification, submission
+from backend.raters import answers, assignments, lookups, pool, providers, qualification, submission
 from backend.raters.models import Assignment, Task
 from backend.raters.ranking import example
 from backend.studies import access, protocols
@@ -225,7 +225,7 @@ def next_task(request, slug):
 
 def _task_page(request, study, task, *, progress, problems=(), data=None, status=200, preview=None):
     """The task page; `data`: the refused submission's form, whose values the page shows again."""
-    candidates = task.candidates_in_order()
+    candidates = lookups.candidates_in_order(task)
     n = len(candidates)
     wait = submission.seconds_until_submit(task, study)  # None: no countdown (the paper's rule)
     values = answers.entered(study, data or {})
@@ -318,8 +318,7 @@ def task(request, slug, task_id):
 def _my_task(request, slug: str, task_id: int) -> Task | None:
     """The task, with its assignment, rater and study, when it belongs to this browser's rater: one query, the
     study's lookup included (and its expiry run, as _study does)."""
-    task = (Task.objects.select_related("assignment__study", "assignment__rater", "item__motion")
-            .filter(pk=task_id, assignment__study__slug=slug).first())
+    task = lookups.task_with_study(task_id, slug)
     if task is None:
         return None
     ident = providers.stored_identity(request, task.assignment.study)

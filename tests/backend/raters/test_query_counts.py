@@ -17,7 +17,7 @@ from .helpers import gt_first, join
 
 pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
 
-TASK_PAGE = 5  # session, the rater's task with its assignment, rater and study, first served, progress, candidates
+TASK_PAGE = 4  # session, the task with its assignment, rater, study, item and progress (one query), first served, candidates
 NEXT_PENDING = 7  # study, session, assignment, its lock (savepoint, SELECT … FOR UPDATE, release), its tasks
 # … then the open items ranked, the best one locked (SKIP LOCKED), its live tasks and candidates (one query: the
 # recount, the shift and the base order) and the INSERT (backend/raters/pool.py); no savepoint per item

@@ -1,0 +1,92 @@
+"""The rater pages' two hot reads as plain SQL: the task with its assignment, rater, study, item and clip (every
+task page and submission), and the task's candidates with their clips (every task page).
+
+The ORM spends about 2 ms of CPU compiling a five-table select_related and 1 ms the candidates' query, more
+than the database spends running them (docs/load.md); written out they cost a tenth of that. The rows become
+the same model instances the ORM would build: each column goes through the converters the ORM applies
+(the field's from_db_value and the backend's: SQLite's dates, booleans and UUIDs, JSON everywhere), then
+Model.from_db. PostgreSQL and SQLite run the same SQL; the rater tests run on both.
+"""
+from functools import cache
+
+from django.db import connection
+
+from backend.raters.models import Assignment, Rater, Task
+from backend.studies.models import Candidate, Item, MotionClip, Study
+
+_TASK_JOIN = (Task, "t"), (Assignment, "a"), (Rater, "r"), (Study, "s"), (Item, "i"), (MotionClip, "m")
+
+
+@cache
+def _fields(model, vendor: str) -> tuple:
+    """(attnames, [(converters, column expression)]) of the model's concrete fields, in column order."""
+    fields = model._meta.concrete_fields
+    cols = [f.get_col(model._meta.db_table) for f in fields]
+    return [f.attname for f in fields], [(connection.ops.get_db_converters(c) + c.get_db_converters(connection), c)
+                                         for c in cols]
+
+
+def _columns(model, alias: str) -> str:
+    return ", ".join(f"{alias}.{f.column}" for f in model._meta.concrete_fields)
+
+
+def _build(model, values):
+    """A model instance from its columns' raw values, converted as the ORM converts them; None for a LEFT JOIN's
+    missing row."""
+    if values[0] is None:
+        return None
+    names, converters = _fields(model, connection.vendor)
+    out = []
+    for value, (convert, col) in zip(values, converters, strict=True):
+        for c in convert:
+            value = c(value, col, connection)
+        out.append(value)
+    return model.from_db(connection.alias, names, out)
+
+
+def _split(row, models):
+    out, at = [], 0
+    for model in models:
+        n = len(model._meta.concrete_fields)
+        out.append(_build(model, row[at:at + n]))
+        at += n
+    return out, row[at:]
+
+
+def task_with_study(task_id: int, slug: str) -> Task | None:
+    """The task with its assignment (its rater and study) and item (its clip), when it is in the study `slug`;
+    `task.work_upto`: the assignment's tasks up to this one but the quiz's ("Task 3 of 8")."""
+    cols = ", ".join(_columns(m, alias) for m, alias in _TASK_JOIN)
+    sql = (f"SELECT {cols}, (SELECT COUNT(*) FROM raters_task w WHERE w.assignment_id = t.assignment_id "
+           "AND w.purpose <> %s AND w.position <= t.position) FROM raters_task t "
+           "JOIN raters_assignment a ON a.id = t.assignment_id JOIN raters_rater r ON r.id = a.rater_id "
+           "JOIN studies_study s ON s.id = a.study_id JOIN studies_item i ON i.id = t.item_id "
+           "LEFT JOIN studies_motionclip m ON m.id = i.motion_id WHERE t.id = %s AND s.slug = %s")
+    with connection.cursor() as cursor:
+        cursor.execute(sql, [Task.Purpose.QUIZ.value, task_id, slug])
+        row = cursor.fetchone()
+    if row is None:
+        return None
+    (task, assignment, rater, study, item, clip), (work_upto,) = _split(row, [m for m, _ in _TASK_JOIN])
+    assignment.rater, assignment.study = rater, study
+    item.motion = clip
+    task.assignment, task.item, task.work_upto = assignment, item, work_upto
+    return task
+
+
+def candidates_in_order(task: Task) -> list[Candidate]:
+    """Task.candidates_in_order in one plain query: the shown candidates with their clips, in display order."""
+    if not task.shown_order:
+        return []
+    marks = ", ".join(["%s"] * len(task.shown_order))
+    sql = (f"SELECT {_columns(Candidate, 'c')}, {_columns(MotionClip, 'm')} FROM studies_candidate c "
+           f"LEFT JOIN studies_motionclip m ON m.id = c.motion_id WHERE c.id IN ({marks})")
+    with connection.cursor() as cursor:
+        cursor.execute(sql, list(task.shown_order))
+        rows = cursor.fetchall()
+    by_id = {}
+    for row in rows:
+        (candidate, clip), _ = _split(row, [Candidate, MotionClip])
+        candidate.motion = clip
+        by_id[candidate.pk] = candidate
+    return [by_id[cid] for cid in task.shown_order]

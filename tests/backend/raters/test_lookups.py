@@ -1,0 +1,41 @@
+"""The rater pages' plain-SQL reads (backend/raters/lookups.py) build the same instances as the ORM queries
+they replace, field for field, on SQLite and PostgreSQL: dates, booleans, JSON, UUIDs and empty clips
+included."""
+import pytest
+
+from backend.raters import clock, lookups
+from backend.raters.models import Task
+from backend.studies.models import Study
+from tests.fixtures.studies import live_study
+
+from .helpers import join, next_task
+
+pytestmark = [pytest.mark.django_db, pytest.mark.postgres]
+
+
+def fields(obj) -> dict:
+    return {f.attname: getattr(obj, f.attname) for f in type(obj)._meta.concrete_fields}
+
+
+@pytest.mark.parametrize("kind", [Study.Kind.CAPTION_RANKING, Study.Kind.MOTION_RANKING])
+def test_task_and_candidates_as_the_orm_reads_them(client, kind):
+    study = live_study(kind=kind, n_items=3, n_candidates=4, min_seconds=1, show_submit_countdown=True,
+                       criteria=[{"key": "overall", "question": "Which?"}])
+    join(client, study, PROLIFIC_PID="p1")
+    task = next_task(client, study)  # served: first_served_at is set
+    Task.objects.filter(pk=task.pk).update(events={"touched": True}, ranking=[0, 1, 2, 3])
+    clock.advance(1)
+    orm = (Task.objects.select_related("assignment__study", "assignment__rater", "item__motion").get(pk=task.pk))
+    raw = lookups.task_with_study(task.pk, study.slug)
+    pairs = [(raw, orm), (raw.assignment, orm.assignment), (raw.assignment.rater, orm.assignment.rater),
+             (raw.assignment.study, orm.assignment.study), (raw.item, orm.item)]
+    for mine, theirs in pairs:
+        assert fields(mine) == fields(theirs), type(theirs).__name__
+    assert (raw.item.motion is None) == (orm.item.motion is None)
+    if orm.item.motion is not None:
+        assert fields(raw.item.motion) == fields(orm.item.motion)
+    assert raw.first_served_at.tzinfo is not None and raw.assignment.study.show_submit_countdown is True
+    assert raw.work_upto == 1 and lookups.task_with_study(task.pk, "other") is None
+    mine, theirs = lookups.candidates_in_order(raw), orm.candidates_in_order()
+    assert [fields(c) for c in mine] == [fields(c) for c in theirs]
+    assert [c.motion and fields(c.motion) for c in mine] == [c.motion and fields(c.motion) for c in theirs]
