@@ -9,10 +9,13 @@ backend/raters/views.py). Anything else that had written is left to fail as befo
 
 `RetryDroppedConnectionMiddleware` goes right after the rate limit in settings.MIDDLEWARE, so the retry runs
 the session, CSRF, auth and messages middleware again too (a session save can be what met the cut), and the
-rate limit counts the request once. At most settings.DB_DROPPED_RETRIES more runs (3), after 50, 100, 200 ms:
-one is what a single restart needs, the others cover a request cut again while it ran (the fault test drops
-every connection every 0.4 s, twelve times, on a loaded box); a database that stays away still gets the 500
-page.
+rate limit counts the request once. It runs the request again, after 50, 100, 200, ... ms (at most 1 s apart),
+for as long as settings.DB_DROPPED_RETRY_SECONDS (15) after the request arrived allows: a budget of time, not a
+count of runs. A run that takes longer (a loaded box) is more likely to be cut again, so a fixed count ran out
+while the database was still being cut (3 more runs: 3 × 500 at load 13, each run ~0.4 s and cut by a drop
+every 0.4 s); what a rater can wait is what bounds it. 15 s outlasts a PostgreSQL restart and the fault test's
+storm (12 cuts 0.4 s apart, 5–8 s under load) and stays under gunicorn's and a browser's timeouts; a database
+that stays away still gets the 500 page, once the budget is spent.
 """
 import contextlib
 import logging
@@ -90,21 +93,26 @@ class RetryDroppedConnectionMiddleware:
             _state.active = False
 
     def __call__(self, request):
-        response = self._run(request)
-        for attempt in range(getattr(settings, "DB_DROPPED_RETRIES", 3)):
-            if not (_state.dropped and response.status_code >= 500):
-                return response
+        start = time.monotonic()
+        deadline = start + float(getattr(settings, "DB_DROPPED_RETRY_SECONDS", 15))
+        response, runs = self._run(request), 1
+        while _state.dropped and response.status_code >= 500:
             match = getattr(request, "resolver_match", None)
             if _state.wrote and not getattr(getattr(match, "func", None), "retry_after_write", False):
+                return response  # it wrote and running it twice is not known to be safe: the 500 page
+            pause = min(1.0, 0.05 * 2 ** (runs - 1))  # a restart or a storm of cuts: give it a moment
+            if time.monotonic() + pause >= deadline:
+                log.error("database connection dropped during %s %s %d times in %.1f s: giving up", request.method,
+                          request.path, runs, time.monotonic() - start)
                 return response
             log.warning("database connection dropped during %s %s: running it again (%d)", request.method,
-                        request.path, attempt + 1)
+                        request.path, runs)
             for conn in connections.all(initialized_only=True):
                 if conn.in_atomic_block and not _broken(conn):
                     continue  # a transaction around the request (tests): the connection is fine, keep it
                 with contextlib.suppress(Error, DatabaseError):
                     conn.close()  # the next query opens a fresh one
             request.db_retried = True  # a view can tell a later run (backend/raters/views.py)
-            time.sleep(0.05 * 2 ** attempt)  # a restart or a storm of cuts: give it a moment
-            response = self._run(request)
+            time.sleep(pause)
+            response, runs = self._run(request), runs + 1
         return response

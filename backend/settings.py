@@ -127,8 +127,9 @@ STORAGES = {
 }
 WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 
-# A request whose database connection dropped runs again at most this many times (backend/dbretry.py).
-DB_DROPPED_RETRIES = int(os.environ.get("DB_DROPPED_RETRIES", "3"))
+# A request whose database connection dropped runs again until this many seconds after it arrived
+# (backend/dbretry.py).
+DB_DROPPED_RETRY_SECONDS = float(os.environ.get("DB_DROPPED_RETRY_SECONDS", "15"))
 # Rater requests mark expired tasks abandoned at most this often per study and process (seconds).
 RATER_EXPIRY_INTERVAL = float(os.environ.get("RATER_EXPIRY_INTERVAL", "15"))
 
