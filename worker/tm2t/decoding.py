@@ -145,8 +145,11 @@ def _answer(seqs, scores, rows, results, eos: int, alpha: float, positions) -> N
 # --- building the models' inputs and reading their outputs ----------------------------------------------------
 
 def _length_sorted_chunks(lengths: list[int], batch_size: int) -> list[list[int]]:
+    """Indices longest first, in chunks of at most ``batch_size`` and of equal size (300 at 128 → 3 × 100, not
+    128 + 128 + 44: the small last chunk would run its steps at a fraction of the GEMM rate)."""
     order = sorted(range(len(lengths)), key=lambda i: -lengths[i])
-    return [order[i: i + batch_size] for i in range(0, len(order), batch_size)]
+    size = -(-len(order) // max(1, -(-len(order) // batch_size))) if order else 1
+    return [order[i: i + size] for i in range(0, len(order), size)]
 
 
 def motion_source(token_lists: list[list[int]], n_codes: int, device) -> torch.Tensor:
@@ -162,9 +165,9 @@ def motion_source(token_lists: list[list[int]], n_codes: int, device) -> torch.T
 @torch.inference_mode()
 def captions(m2t, token_lists: list[list[int]], *, method: str = "beam", beam_size: int = 2, max_len: int = 30,
              alpha: float = 0.7, top_k: int | None = 3, temperature: float = 1.0, seed: int | None = None,
-             batch_size: int = 128, cached: bool = True) -> list[list[int]]:
+             batch_size: int = 256, cached: bool = True) -> list[list[int]]:
     """Word ids (no sos/eos) for each motion token list. Clips are decoded in chunks of ``batch_size``, sorted
-    by length (the encoder runs them 64 at a time, so that little padding is encoded). ``method``: beam, greedy or sample. For beam search
+    by length (the encoder runs them 16 at a time, so that little padding is encoded). ``method``: beam, greedy or sample. For beam search
     ``max_len`` is the official ``max_seq_len`` (sos and eos counted: at most ``max_len - 2`` words); for greedy
     and sampling it is the official ``max_steps`` (up to ``max_len`` words), both 30 in the official
     evaluation."""

@@ -369,7 +369,7 @@ class MotionToText(nn.Module):
         return self.trg_word_prj(self.decoder(trg, trg_mask, self.encoder(src, src_mask), src_mask))
 
     # one-token decoding (decoding.py drives these)
-    def start(self, src: torch.Tensor, cached: bool = True, encode_batch: int = 64) -> KVCache | PrefixState:
+    def start(self, src: torch.Tensor, cached: bool = True, encode_batch: int = 16) -> KVCache | PrefixState:
         """Decoding state for motion ids src (B, S). The encoder runs ``encode_batch`` rows at a time, each
         group cut to its own longest row: a big decoding batch of length-sorted clips then costs little more
         encoder work than small batches would (the memory past a row's end is masked, so it stays zero)."""

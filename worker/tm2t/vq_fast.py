@@ -43,33 +43,41 @@ _G = torch.tensor([[1 / 4, 0, 0], [-1 / 6, -1 / 6, -1 / 6], [-1 / 6, 1 / 6, -1 /
 _AT = torch.tensor([[1, 1, 1, 1, 1, 0], [0, 1, -1, 2, -2, 0], [0, 1, 1, 4, 4, 0], [0, 1, -1, 8, -8, 1]],
                    dtype=torch.float64)
 TILE = 4  # outputs per tile
-_BIAS_TAP = 1  # Aᵀ's column 1 is all ones: a bias added to product 1 reaches every output of the tile once
 
 
 class WinogradConv:
     """A kernel-3, stride-1, padding-1 Conv1d in F(4,3) form: the filters transformed once (made in float64,
     stored in the weights' dtype), six GEMMs of a quarter of the steps each (1.5 GEMM columns an output instead
-    of 3); the input and output transforms are two small matrix products over the tiles."""
+    of 3). The input and output transforms are a few additions on strided views of the tiles, written in
+    place: at 1024 channels they cost less than the GEMM columns they save."""
 
     def __init__(self, conv: nn.Conv1d):
         w = conv.weight.detach().double()  # (C_out, C_in, 3)
         self.filters = torch.einsum("jk,ock->jco", _G, w).to(conv.weight.dtype).contiguous()  # (6, C_in, C_out)
-        bias = torch.zeros(6, 1, w.shape[0], dtype=conv.weight.dtype)
-        bias[_BIAS_TAP, 0] = conv.bias.detach()
-        self.bias = bias
-        self.bt = _BT.to(conv.weight.dtype)
-        self.at = _AT.to(conv.weight.dtype)
+        self.bias = conv.bias.detach()
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Time-major x (B, T, C_in) → (B, T, C_out)."""
         b, t, c = x.shape
         p = -(-t // TILE)
         xp = F.pad(x, (0, 0, 1, TILE * p - t + 1))  # the padding, plus the last tile's missing steps
-        tiles = torch.stack([xp[:, j: j + TILE * p: TILE] for j in range(TILE + 2)])  # (6, B, P, C_in)
-        v = (self.bt @ tiles.view(TILE + 2, -1)).view(TILE + 2, b * p, c)
-        m = torch.baddbmm(self.bias, v, self.filters)  # (6, B·P, C_out)
-        y = (self.at @ m.view(TILE + 2, -1)).view(TILE, b, p, -1)
-        out = y.permute(1, 2, 0, 3).reshape(b, TILE * p, -1)
+        d = [xp[:, j: j + TILE * p: TILE] for j in range(TILE + 2)]  # tile inputs d0..d5, each (B, P, C_in)
+        v = x.new_empty(TILE + 2, b, p, c)  # Bᵀ·d, row by row
+        torch.add(d[4], d[0], alpha=4, out=v[0]).add_(d[2], alpha=-5)
+        t1, t2 = torch.add(d[4], d[2], alpha=-4), torch.add(d[3], d[1], alpha=-4)
+        torch.add(t1, t2, out=v[1]), torch.sub(t1, t2, out=v[2])
+        t3, t4 = torch.sub(d[4], d[2]), torch.sub(d[3], d[1])
+        torch.add(t3, t4, alpha=2, out=v[3]), torch.add(t3, t4, alpha=-2, out=v[4])
+        torch.add(d[5], d[1], alpha=4, out=v[5]).add_(d[3], alpha=-5)
+        m = torch.bmm(v.view(TILE + 2, b * p, c), self.filters).view(TILE + 2, b, p, -1)
+        m[1] += self.bias  # Aᵀ's column 1 is all ones: the bias reaches each output once
+        y = x.new_empty(b, p, TILE, m.shape[-1])  # Aᵀ·m, written into the interleaved output
+        s12, d12, s34, d34 = m[1] + m[2], m[1] - m[2], m[3] + m[4], m[3] - m[4]
+        torch.add(m[0], s12, out=y[:, :, 0]).add_(s34)
+        torch.add(d12, d34, alpha=2, out=y[:, :, 1])
+        torch.add(s12, s34, alpha=4, out=y[:, :, 2])
+        torch.add(d12, d34, alpha=8, out=y[:, :, 3]).add_(m[5])
+        out = y.view(b, TILE * p, -1)
         return out if TILE * p == t else out[:, :t]
 
 
