@@ -1,11 +1,13 @@
-"""The rater pages' two hot reads as plain SQL: the task with its assignment, rater, study, item and clip (every
-task page and submission), and the task's candidates with their clips (every task page).
+"""The rater pages' hot reads and writes as plain SQL: the study by its slug, the rater's assignment, the task
+with its assignment, rater, study, item and clip (every task page and submission), the task's candidates with
+their clips (every task page), and the submission's UPDATE.
 
 The ORM spends about 2 ms of CPU compiling a five-table select_related and 1 ms the candidates' query, more
 than the database spends running them (docs/load.md); written out they cost a tenth of that. The rows become
 the same model instances the ORM would build: each column goes through the converters the ORM applies
 (the field's from_db_value and the backend's: SQLite's dates, booleans and UUIDs, JSON everywhere), then
-Model.from_db. PostgreSQL and SQLite run the same SQL; the rater tests run on both.
+Model.from_db; values written go through the fields' get_db_prep_save, as the ORM's. PostgreSQL and SQLite
+run the same SQL; the rater tests run on both (tests/backend/raters/test_lookups.py compares with the ORM).
 """
 from functools import cache
 
@@ -90,3 +92,39 @@ def candidates_in_order(task: Task) -> list[Candidate]:
         candidate.motion = clip
         by_id[candidate.pk] = candidate
     return [by_id[cid] for cid in task.shown_order]
+
+
+def _one(models, sql: str, params) -> tuple | None:
+    with connection.cursor() as cursor:
+        cursor.execute(sql, params)
+        row = cursor.fetchone()
+    return None if row is None else _split(row, models)[0]
+
+
+def study(slug: str) -> Study | None:
+    """Study.objects.filter(slug=slug).first()."""
+    found = _one([Study], f"SELECT {_columns(Study, 's')} FROM studies_study s WHERE s.slug = %s", [slug])
+    return found and found[0]
+
+
+def assignment(study: Study, provider: str, external_id: str) -> Assignment | None:
+    """The rater's assignment in the study, with its rater (and the given study)."""
+    found = _one([Assignment, Rater], f"SELECT {_columns(Assignment, 'a')}, {_columns(Rater, 'r')} FROM "
+                 "raters_assignment a JOIN raters_rater r ON r.id = a.rater_id WHERE a.study_id = %s AND "
+                 "r.provider = %s AND r.external_id = %s", [study.pk, provider, external_id])
+    if found is None:
+        return None
+    found[0].rater, found[0].study = found[1], study
+    return found[0]
+
+
+def update_pending(task_id: int, **values) -> int:
+    """Task.objects.filter(pk=task_id, status=PENDING).update(**values): the number of rows updated (0 when
+    another request got there first)."""
+    fields = [Task._meta.get_field(name) for name in values]
+    params = [f.get_db_prep_save(v, connection) for f, v in zip(fields, values.values(), strict=True)]
+    sets = ", ".join(f"{f.column} = %s" for f in fields)
+    with connection.cursor() as cursor:
+        cursor.execute(f"UPDATE raters_task SET {sets} WHERE id = %s AND status = %s",
+                       [*params, task_id, Task.Status.PENDING.value])
+        return cursor.rowcount

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 from django.db import transaction
 
-from backend.raters import adaptive, answers, clock
+from backend.raters import adaptive, answers, clock, lookups
 from backend.raters.assignments import finish
 from backend.raters.models import Assignment, Task
 from backend.raters.pool import ACCEPTED, PENDING
@@ -169,9 +169,8 @@ def submit(task: Task, data, events_raw: str | None) -> Outcome:
         reason = ("A deliberately wrong candidate was chosen, or called as good as the others."
                   if answers.is_choice(study) else "A deliberately wrong candidate was ranked above the ground truth.")
 
-    updated = Task.objects.filter(pk=task.pk, status=PENDING).update(
-        status=status, status_reason=reason, ranking=ranking, ranked_candidates=ranked, answer=answer,
-        submitted_at=now, events=events)
+    updated = lookups.update_pending(task.pk, status=status, status_reason=reason, ranking=ranking,
+                                     ranked_candidates=ranked, answer=answer, submitted_at=now, events=events)
     if not updated:  # posted twice at once: the other request counted it
         return Outcome("duplicate")
     if kind == "failed_check":

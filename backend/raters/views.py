@@ -41,7 +41,7 @@ def _problem(request, status: int, title: str, message: str, study: Study | None
 
 def _study(slug: str) -> Study | None:
     """The study of a rater page; abandoned tasks are expired lazily (at most once per interval)."""
-    study = Study.objects.filter(slug=slug).first()
+    study = lookups.study(slug)
     if study is not None:
         pool.expire_due(study)
     return study
@@ -55,11 +55,7 @@ def _assignment(request, study: Study) -> Assignment | None:
     ident = providers.stored_identity(request, study)
     if ident is None:
         return None
-    assignment = (Assignment.objects.select_related("rater")
-                  .filter(study=study, rater__provider=ident.provider, rater__external_id=ident.external_id).first())
-    if assignment is not None:
-        assignment.study = study  # the request's study, not fetched again
-    return assignment
+    return lookups.assignment(study, ident.provider, ident.external_id)  # the request's study, not fetched again
 
 
 def _where_next(assignment: Assignment):

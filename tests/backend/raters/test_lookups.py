@@ -39,3 +39,21 @@ def test_task_and_candidates_as_the_orm_reads_them(client, kind):
     mine, theirs = lookups.candidates_in_order(raw), orm.candidates_in_order()
     assert [fields(c) for c in mine] == [fields(c) for c in theirs]
     assert [c.motion and fields(c.motion) for c in mine] == [c.motion and fields(c.motion) for c in theirs]
+
+
+def test_study_assignment_and_the_submission_update(client):
+    study = live_study(n_items=3, n_candidates=4, min_seconds=1)
+    join(client, study, PROLIFIC_PID="p1")
+    task = next_task(client, study)
+    assert fields(lookups.study("s1")) == fields(Study.objects.get(slug="s1")) and lookups.study("nope") is None
+    mine = lookups.assignment(study, "inhouse", task.assignment.rater.external_id)
+    assert fields(mine) == fields(task.assignment) and fields(mine.rater) == fields(task.assignment.rater)
+    assert mine.study is study and lookups.assignment(study, "inhouse", "someone else") is None
+    now = clock.now()
+    values = {"status": Task.Status.ACCEPTED, "status_reason": "", "ranking": None, "ranked_candidates": [3, 1],
+              "answer": {"overall": {"verdict": "pick", "pick": 0}}, "submitted_at": now, "events": {"touched": True}}
+    assert lookups.update_pending(task.pk, **values) == 1
+    assert lookups.update_pending(task.pk, **values) == 0  # no longer pending: counted once
+    stored = Task.objects.get(pk=task.pk)
+    assert {k: getattr(stored, k) for k in values} == values
+    assert Task.objects.filter(pk=task.pk, ranking__isnull=True).exists()  # SQL NULL, not JSON null
