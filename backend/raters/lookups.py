@@ -1,6 +1,6 @@
 """The rater pages' hot reads and writes as plain SQL: the study by its slug, the rater's assignment, the task
 with its assignment, rater, study, item and clip (every task page and submission), the task's candidates with
-their clips (every task page), and the submission's UPDATE.
+their clips (every task page), the submission's UPDATE and the hand-out's INSERT.
 
 The ORM spends about 2 ms of CPU compiling a five-table select_related and 1 ms the candidates' query, more
 than the database spends running them (docs/load.md); written out they cost a tenth of that. The rows become
@@ -128,3 +128,18 @@ def update_pending(task_id: int, **values) -> int:
         cursor.execute(f"UPDATE raters_task SET {sets} WHERE id = %s AND status = %s",
                        [*params, task_id, Task.Status.PENDING.value])
         return cursor.rowcount
+
+
+def insert_task(**values) -> Task:
+    """Task.objects.create(**values) (Task has no save() of its own and no signal receivers)."""
+    task = Task(**values)
+    fields = [f for f in Task._meta.concrete_fields if not f.primary_key]
+    params = [f.get_db_prep_save(f.pre_save(task, True), connection) for f in fields]
+    sql = (f"INSERT INTO raters_task ({', '.join(f.column for f in fields)}) "
+           f"VALUES ({', '.join(['%s'] * len(fields))})")
+    returning = connection.features.can_return_columns_from_insert
+    with connection.cursor() as cursor:
+        cursor.execute(sql + (" RETURNING id" if returning else ""), params)
+        task.pk = cursor.fetchone()[0] if returning else cursor.lastrowid
+    task._state.adding, task._state.db = False, connection.alias
+    return task

@@ -33,7 +33,7 @@ from django.conf import settings
 from django.db import connection
 from django.db.models import Count, Q
 
-from backend.raters import adaptive, answers, clock
+from backend.raters import adaptive, answers, clock, lookups
 from backend.raters.models import Assignment, Task
 from backend.studies import protocols
 from backend.studies.models import Candidate, Item, Study, System
@@ -346,7 +346,7 @@ def make_task(assignment: Assignment, item: Item | int, purpose: str, now, posit
         order = shifted(order, shift)
         expires = now + timedelta(minutes=study.assignment_timeout_minutes)
     position = assignment.tasks.count() if position is None else position
-    return Task.objects.create(assignment=assignment, item_id=item_id, purpose=purpose, position=position,
+    return lookups.insert_task(assignment=assignment, item_id=item_id, purpose=purpose, position=position,
                                shown_order=order, shift=shift, expires_at=expires)
 
 
@@ -385,7 +385,7 @@ def _make_choice_task(assignment: Assignment, item_id: int, purpose: str, now, o
             shift = _next_shift(item_id, max(m, study.ratings_per_item), now, used=state.used)
             shown = anchored_window(anchors, others, m, shift, (study.seed, "check", item_id))
     position = assignment.tasks.count() if position is None else position
-    return Task.objects.create(assignment=assignment, item_id=item_id, purpose=purpose, position=position,
+    return lookups.insert_task(assignment=assignment, item_id=item_id, purpose=purpose, position=position,
                                shown_order=shown, shift=shift, expires_at=expires)
 
 

@@ -57,3 +57,19 @@ def test_study_assignment_and_the_submission_update(client):
     stored = Task.objects.get(pk=task.pk)
     assert {k: getattr(stored, k) for k in values} == values
     assert Task.objects.filter(pk=task.pk, ranking__isnull=True).exists()  # SQL NULL, not JSON null
+
+
+def test_the_hand_outs_insert(client):
+    study = live_study(n_items=3, n_candidates=4, min_seconds=1)
+    join(client, study, PROLIFIC_PID="p1")
+    task = next_task(client, study)
+    items = list(study.items.exclude(pk=task.item_id))
+    values = {"assignment": task.assignment, "purpose": Task.Purpose.RATING, "position": 1, "shown_order": [4, 2, 3],
+              "shift": 2}
+    mine = lookups.insert_task(item_id=items[0].pk, expires_at=clock.now(), **values)
+    theirs = Task.objects.create(item_id=items[1].pk, expires_at=None, **values)
+    got = {t.pk: fields(t) for t in Task.objects.filter(pk__in=[mine.pk, theirs.pk])}
+    assert got[mine.pk] == fields(mine) and got[theirs.pk] == fields(theirs)
+    assert {k: v for k, v in got[mine.pk].items() if k not in ("id", "item_id", "expires_at")} == \
+        {k: v for k, v in got[theirs.pk].items() if k not in ("id", "item_id", "expires_at")}
+    assert not mine._state.adding and Task.objects.get(pk=mine.pk).status == Task.Status.PENDING
