@@ -219,7 +219,7 @@ export class Controller {
       this.dirty = true;
     });
     for (const s of ok) {
-      s.view = new SkeletonView(s.stage, s.clip, this.viewState, { frameHalf: this.isGrid ? half : null });
+      s.view = new SkeletonView(s.stage, s.clip, this.viewState, { frameHalf: this.isGrid ? half : null, small: this.isGrid });
       this.surface.add(s.view);
       s.stage.classList.add("mp-view");
       s.stage.motionView = s.view;

@@ -64,6 +64,11 @@ function softShadowTexture() {
   g.fillStyle = grad;
   g.fillRect(0, 0, 64, 64);
   blobTexture = new THREE.CanvasTexture(c);
+  // Bilinear, no mipmaps: the blobs are never drawn much smaller than the 64 px gradient, which is smooth
+  // enough not to alias, and a software renderer pays for each texel fetched (trilinear: twice bilinear)
+  // on every one of the overlapping blobs' pixels.
+  blobTexture.minFilter = THREE.LinearFilter;
+  blobTexture.generateMipmaps = false;
   return blobTexture;
 }
 
@@ -210,6 +215,11 @@ function sharedParts() {
     sphere: new THREE.SphereGeometry(1, soft ? 8 : 16, soft ? 6 : 12),
     // open ended: the joint spheres, wider than the bones, cover the ends
     cylinder: new THREE.CylinderGeometry(1, 1, 1, soft ? 8 : 12, 1, true),
+    // A grid's views (about 300x225) show a joint 5-7 px across: there a software renderer gets spheres of
+    // 36 triangles instead of 80 and six-sided bones, half the figure's triangles, which were most of a
+    // grid's drawing (the figure 5 of 11 ms for six views, bench/player.py --parts), for no visible change.
+    smallSphere: soft ? new THREE.SphereGeometry(1, 6, 4) : null,
+    smallCylinder: soft ? new THREE.CylinderGeometry(1, 1, 1, 6, 1, true) : null,
     // soft shadow: a blurred blob on the ground under every joint (a shadow map costs a software
     // renderer more than the whole rest of the frame)
     blobMat: new THREE.MeshBasicMaterial({
@@ -223,8 +233,10 @@ const SCRATCH = { pa: new THREE.Vector3() };
 
 export class SkeletonView {
   /** `frameHalf`: half extents (m) of the box the camera frames around the clip's centre; a grid
-   * passes the largest of its clips so every view has the same scale. */
-  constructor(host, clip, viewState, { frameHalf = null } = {}) {
+   * passes the largest of its clips so every view has the same scale. `small`: a grid's view, drawn
+   * small (fewer triangles per joint and bone on a software renderer). */
+  constructor(host, clip, viewState, { frameHalf = null, small = false } = {}) {
+    this.small = small;
     this.clip = clip;
     this.viewState = viewState;
     this.nJ = clip.nJoints;
@@ -263,7 +275,10 @@ export class SkeletonView {
     grid.position.set(cx, this.floor + 0.001, cz);
     s.add(grid);
 
-    const { material, sphere, cylinder, blobMat, light } = sharedParts();
+    const shared = sharedParts();
+    const { material, blobMat, light } = shared;
+    const sphere = (this.small && shared.smallSphere) || shared.sphere;
+    const cylinder = (this.small && shared.smallCylinder) || shared.cylinder;
     this.bones = bonesFor(clip.skeleton, this.nJ);
     this.figure = new FigureMesh({
       nJoints: this.nJ, bones: this.bones, sides: sidesFor(clip.skeleton, this.nJ),
@@ -331,7 +346,10 @@ export class SkeletonView {
     this.scene.fog.near = dist * 1.2;
     this.scene.fog.far = dist * 3.5;
     this.camera.near = Math.max(0.02, dist / 100);
-    this.camera.far = dist * 10 + 50;
+    // Nothing shows past the fog's far end: everything there (grid, trace, figure) is fogged to the
+    // backdrop's colour. Clipping there instead of at 10x the distance spares a software rasteriser the
+    // far grid lines (most of a ground's segments, a few pixels each) at no change in the picture.
+    this.camera.far = this.scene.fog.far;
     this.camera.updateProjectionMatrix();
     this.sun.position.set(target.x + LIGHT.sunOffset[0], target.y + LIGHT.sunOffset[1], target.z + LIGHT.sunOffset[2]);
     this.sun.target.position.copy(target);
