@@ -172,10 +172,11 @@ def plan(assignment: Assignment) -> tuple[int, set[int]]:
 
 
 def has_open_items(study: Study) -> bool:
-    """Is there anything a new rater could rate?"""
-    now = clock.now()
-    return (regular_items(study).annotate(live=Count("tasks", filter=in_flight(now, "tasks__")))
-            .filter(live__lt=study.ratings_per_item).exists())
+    """Is there anything a new rater could rate? (A regular, non-gold item with fewer than ratings_per_item live
+    tasks; every rater's study link asks, so plain SQL as item_order.)"""
+    return bool(_rows(f"SELECT 1 FROM studies_item i WHERE i.study_id = %s AND i.check_kind = '' AND i.is_gold = %s "
+                      f"AND (SELECT COUNT(*) FROM raters_task t WHERE t.item_id = i.id AND {_IN_FLIGHT}) < %s LIMIT 1",
+                      [study.pk, False, *_in_flight_params(clock.now()), study.ratings_per_item]))
 
 
 # ---------------------------------------------------------------- the hand-out's statements
