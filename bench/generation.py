@@ -272,14 +272,15 @@ def main() -> None:
                     help="clips for the official-style (uncached, one at a time) caption run, scaled up to n "
                          "(default n/10, at least 10)")
     ap.add_argument("--single-subset", type=int, default=None,
-                    help="samples / clips for the one-at-a-time runs with our code, scaled up to n (default n)")
+                    help="samples / clips for the one-at-a-time runs with our code, scaled up to n (default n/10, "
+                         "at least 10)")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch threads for every run, baselines included (default torch's: one per core); on "
                          "a box busy with other work 1 thread is steadier, 2 threads can be several times slower")
     args = ap.parse_args()
     n = args.n or (40 if args.quick else 300)
     subset = args.official_subset or max(10, n // 10)
-    single = min(args.single_subset or n, n)
+    single = min(args.single_subset or max(10, n // 10), n)
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.set_grad_enabled(False)
