@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 from django.conf import settings
 from django.db import connection
-from django.db.models import Count, Q
+from django.db.models import Count
 
 from backend.raters import adaptive, answers, clock, lookups
 from backend.raters.models import Assignment, Task
@@ -67,13 +67,6 @@ def check_items(study: Study):
 def accepted_tasks(study: Study):
     """What the results use: accepted rating tasks (too fast, failed checks, rejected work all excluded)."""
     return Task.objects.filter(assignment__study=study, purpose=Task.Purpose.RATING, status=ACCEPTED)
-
-
-def in_flight(now, prefix: str = "") -> Q:
-    p = prefix
-    return Q(**{f"{p}status": ACCEPTED}) | (
-        Q(**{f"{p}status": PENDING}) & (Q(**{f"{p}expires_at__isnull": True}) | Q(**{f"{p}expires_at__gt": now}))
-    )
 
 
 # ---------------------------------------------------------------- counterbalancing
@@ -184,8 +177,9 @@ def has_open_items(study: Study) -> bool:
 # ORM spends about 1 ms of CPU building and reading each, more than the database spends running it
 # (docs/load.md), so the hot ones below are written out: plain SQL that PostgreSQL and SQLite both run (the
 # rater tests run on both). Table and column names are the models' (backend/raters/models.py,
-# backend/studies/models.py); the in-flight condition is in_flight()'s.
+# backend/studies/models.py).
 
+# A task holds its item's slot while in flight: accepted, or pending and not past expires_at (task `t`).
 _IN_FLIGHT = "(t.status = %s OR (t.status = %s AND (t.expires_at IS NULL OR t.expires_at > %s)))"
 
 
@@ -397,7 +391,7 @@ _last_expiry: dict[int, datetime] = {}
 def expire_due(study: Study | int) -> int:
     """expire_tasks for one study, at most once per RATER_EXPIRY_INTERVAL seconds in this process.
 
-    Rater requests call this. Nothing depends on it running at once: in_flight() already treats a pending
+    Rater requests call this. Nothing depends on it running at once: _IN_FLIGHT already treats a pending
     task past expires_at as free, and a late submission checks its own expiry; this only keeps statuses
     true for the researcher pages without an UPDATE on every request."""
     pk = getattr(study, "pk", study)
