@@ -60,18 +60,42 @@ def test_database_connections_dropped_while_raters_submit(stack):
     assert server_errors == [], (server_errors, [p[:300] for r in raters for p in r.error_pages][:3])
 
 
+def busy_worker(pids, seconds: float = 1.0) -> int | None:
+    """A gunicorn worker with a thread the kernel shows running (state R: on a request, not waiting for one; the
+    gthread workers serve requests on threads beside the main one), polled for up to `seconds`; None when none
+    was."""
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        for pid in pids:
+            try:
+                threads = os.listdir(f"/proc/{pid}/task")
+            except OSError:
+                continue
+            for tid in threads:
+                try:
+                    with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                        if f.read().rsplit(")", 1)[1].split()[0] == "R":
+                            return pid
+                except OSError:
+                    continue
+        time.sleep(0.001)
+    return None
+
+
 def test_gunicorn_worker_killed_mid_request(stack):
     killed = []
 
     def kill_one():
         pids = stack.gunicorn_workers()
         if pids:
-            victim = random.choice(pids)
+            victim = busy_worker(pids) or random.choice(pids)
             os.kill(victim, signal.SIGKILL)
             killed.append(victim)
 
-    # A kill lands on a request in flight only by chance (a task's two requests take milliseconds): keep killing,
-    # at least 4 times, until some rater has had a request reset, at most 16 times.
+    # A task's two requests take milliseconds, so a kill at a random moment mostly finds both workers idle (with
+    # faster requests, 16 such kills missed every request in one CI run). Each kill waits, up to a second, for a
+    # worker that is running (handling a request) and kills that one; at least 4 times, until some rater has had
+    # a request reset, at most 16 times.
     raters, _ = play(stack, "fault-gunicorn", lambda rs: while_running(
         rs, 0.5, kill_one, times=16, enough=lambda: len(killed) >= 4 and sum(r.retries for r in rs) > 0))
     assert len(killed) >= 4
