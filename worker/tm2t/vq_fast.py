@@ -35,13 +35,13 @@ def _mask(x: torch.Tensor, lengths: torch.Tensor | None) -> torch.Tensor:
 
 
 # Winograd F(4,3) (Lavin & Gray 2016, interpolation points 0, ±1, ±2, ∞): four outputs of a 3-tap filter
-# from six products. Y = Aᵀ[(G·g) ⊙ (Bᵀ·d)] for an input tile d of six steps.
-_BT = torch.tensor([[4, 0, -5, 0, 1, 0], [0, -4, -4, 1, 1, 0], [0, 4, -4, -1, 1, 0],
-                    [0, -2, -1, 2, 1, 0], [0, 2, -1, -2, 1, 0], [0, 4, 0, -5, 0, 1]], dtype=torch.float64)
+# from six products. Y = Aᵀ[(G·g) ⊙ (Bᵀ·d)] for an input tile d of six steps; G is applied to the weights once,
+# Bᵀ and Aᵀ are written out as additions in WinogradConv.__call__:
+#   Bᵀ = [[4, 0, -5, 0, 1, 0], [0, -4, -4, 1, 1, 0], [0, 4, -4, -1, 1, 0],
+#         [0, -2, -1, 2, 1, 0], [0, 2, -1, -2, 1, 0], [0, 4, 0, -5, 0, 1]]
+#   Aᵀ = [[1, 1, 1, 1, 1, 0], [0, 1, -1, 2, -2, 0], [0, 1, 1, 4, 4, 0], [0, 1, -1, 8, -8, 1]]
 _G = torch.tensor([[1 / 4, 0, 0], [-1 / 6, -1 / 6, -1 / 6], [-1 / 6, 1 / 6, -1 / 6],
                    [1 / 24, 1 / 12, 1 / 6], [1 / 24, -1 / 12, 1 / 6], [0, 0, 1]], dtype=torch.float64)
-_AT = torch.tensor([[1, 1, 1, 1, 1, 0], [0, 1, -1, 2, -2, 0], [0, 1, 1, 4, 4, 0], [0, 1, -1, 8, -8, 1]],
-                   dtype=torch.float64)
 TILE = 4  # outputs per tile
 
 
