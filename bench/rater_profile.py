@@ -122,7 +122,8 @@ def measure(slug: str, raters: int, profile: cProfile.Profile | None, clock, red
 
 
 # Each fast path of this tree and how to turn it off (`--baseline`, `--variants`): name -> {setting: value off}.
-FAST_PATHS = {"sessions": {"SESSION_ENGINE": "django.contrib.sessions.backends.db"}}  # backend/sessions.py
+FAST_PATHS = {"sessions": {"SESSION_ENGINE": "django.contrib.sessions.backends.db"},  # backend/sessions.py
+              "prepared": {"RATER_PREPARED_STATEMENTS": False}}  # backend/raters/lookups.py execute
 
 
 def configure(off: set[str], saved: dict = {}) -> None:  # noqa: B006 - this tree's values, kept on first call
@@ -132,7 +133,7 @@ def configure(off: set[str], saved: dict = {}) -> None:  # noqa: B006 - this tre
     from django.db import connection
 
     if not saved:
-        saved.update({k: getattr(settings, k) for path in FAST_PATHS.values() for k in path})
+        saved.update({k: getattr(settings, k, True) for path in FAST_PATHS.values() for k in path})
     for name, values in FAST_PATHS.items():
         for key, value in values.items():
             setattr(settings, key, value if name in off else saved[key])

@@ -9,12 +9,57 @@ the same model instances the ORM would build: each column goes through the conve
 Model.from_db; values written go through the fields' get_db_prep_save, as the ORM's. PostgreSQL and SQLite
 run the same SQL; the rater tests run on both (tests/backend/raters/test_lookups.py compares with the ORM).
 """
+import re
 from functools import cache
 
+from django.conf import settings
 from django.db import connection
 
 from backend.raters.models import Assignment, Rater, Task
 from backend.studies.models import Candidate, Item, MotionClip, Study
+
+# Statements prepared per PostgreSQL connection: at most this many (the IN lists make one per length).
+MAX_PREPARED = 64
+_MARK = re.compile(r"%s|%%")
+
+
+def _server_text(sql: str) -> str:
+    """`sql` with its %s placeholders as PostgreSQL's $1, $2, … (and %% as %)."""
+    n = iter(range(1, 1 << 16))
+    return _MARK.sub(lambda m: f"${next(n)}" if m.group() == "%s" else "%", sql)
+
+
+def execute(cursor, sql: str, params) -> None:
+    """cursor.execute(sql, params) for a SELECT; on PostgreSQL as EXECUTE of the same statement prepared on
+    the server once per connection, so that PostgreSQL plans it once instead of on every request (the task
+    lookup's six-table join took 1.2 ms of planning for 0.1 ms of running: docs/load.md).
+
+    The EXECUTE goes through Django's cursor like any query (its error translation, which backend/dbretry.py
+    reads, the query log and the execute wrappers); only the PREPARE, once per connection, goes to the driver
+    directly, inside Django's error translation too. A new connection (after a drop, a restart, CONN_MAX_AGE)
+    prepares again. Prepared statements outlive a rolled-back transaction, so one prepared inside a failed
+    decision stays valid. SQLite caches its statements itself: there the SQL runs as it is. Only for
+    statements that write nothing: backend/dbretry.py tells writes by their first word. The setting
+    RATER_PREPARED_STATEMENTS = False sends them as they are (bench/rater_profile.py compares the two)."""
+    if connection.vendor != "postgresql" or not getattr(settings, "RATER_PREPARED_STATEMENTS", True):
+        cursor.execute(sql, params)
+        return
+    raw = connection.connection
+    state = getattr(connection, "_rater_prepared", None)
+    if state is None or state[0] is not raw:
+        state = connection._rater_prepared = (raw, {})
+    names = state[1]
+    name = names.get(sql)
+    if name is None:
+        if len(names) >= MAX_PREPARED:
+            cursor.execute(sql, params)
+            return
+        name = f"rater_{len(names)}"
+        with connection.wrap_database_errors:
+            raw.execute(f"PREPARE {name} AS {_server_text(sql)}")
+        names[sql] = name
+    cursor.execute(f"EXECUTE {name}({', '.join(['%s'] * len(params))})" if params else f"EXECUTE {name}", params)
+
 
 _TASK_JOIN = (Task, "t"), (Assignment, "a"), (Rater, "r"), (Study, "s"), (Item, "i"), (MotionClip, "m")
 
@@ -65,7 +110,7 @@ def task_with_study(task_id: int, slug: str) -> Task | None:
            "JOIN studies_study s ON s.id = a.study_id JOIN studies_item i ON i.id = t.item_id "
            "LEFT JOIN studies_motionclip m ON m.id = i.motion_id WHERE t.id = %s AND s.slug = %s")
     with connection.cursor() as cursor:
-        cursor.execute(sql, [Task.Purpose.QUIZ.value, task_id, slug])
+        execute(cursor, sql, [Task.Purpose.QUIZ.value, task_id, slug])
         row = cursor.fetchone()
     if row is None:
         return None
@@ -84,7 +129,7 @@ def candidates_in_order(task: Task) -> list[Candidate]:
     sql = (f"SELECT {_columns(Candidate, 'c')}, {_columns(MotionClip, 'm')} FROM studies_candidate c "
            f"LEFT JOIN studies_motionclip m ON m.id = c.motion_id WHERE c.id IN ({marks})")
     with connection.cursor() as cursor:
-        cursor.execute(sql, list(task.shown_order))
+        execute(cursor, sql, list(task.shown_order))
         rows = cursor.fetchall()
     by_id = {}
     for row in rows:
@@ -96,7 +141,7 @@ def candidates_in_order(task: Task) -> list[Candidate]:
 
 def _one(models, sql: str, params) -> tuple | None:
     with connection.cursor() as cursor:
-        cursor.execute(sql, params)
+        execute(cursor, sql, params)
         row = cursor.fetchone()
     return None if row is None else _split(row, models)[0]
 

@@ -188,8 +188,9 @@ def _in_flight_params(now) -> list:
 
 
 def _rows(sql: str, params) -> list[tuple]:
+    """A SELECT's rows (prepared once per connection on PostgreSQL: lookups.execute)."""
     with connection.cursor() as cursor:
-        cursor.execute(sql, params)
+        lookups.execute(cursor, sql, params)
         return cursor.fetchall()
 
 

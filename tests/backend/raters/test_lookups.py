@@ -73,3 +73,48 @@ def test_the_hand_outs_insert(client):
     assert {k: v for k, v in got[mine.pk].items() if k not in ("id", "item_id", "expires_at")} == \
         {k: v for k, v in got[theirs.pk].items() if k not in ("id", "item_id", "expires_at")}
     assert not mine._state.adding and Task.objects.get(pk=mine.pk).status == Task.Status.PENDING
+
+
+@pytest.mark.django_db(transaction=True)
+def test_prepared_once_per_connection_and_errors_stay_djangos(settings):
+    """PostgreSQL: the reads run as EXECUTE of a statement prepared once per connection (not again on the next
+    call, again on a new connection), through Django's cursor; a connection cut under an EXECUTE is Django's
+    OperationalError, which backend/dbretry.py recognises as dropped."""
+    import psycopg
+    from django.db import OperationalError, connection
+    from django.test.utils import CaptureQueriesContext
+
+    from backend import dbretry
+
+    if connection.vendor != "postgresql":
+        pytest.skip("prepared statements are PostgreSQL's (SQLite caches its statements itself)")
+    study = live_study(n_items=2)
+
+    def prepared() -> int:
+        with connection.cursor() as cursor:
+            cursor.execute("SELECT COUNT(*) FROM pg_prepared_statements WHERE name LIKE 'rater%%'")
+            return cursor.fetchone()[0]
+
+    connection.close()
+    assert lookups.study(study.slug).pk == study.pk and prepared() == 1
+    with CaptureQueriesContext(connection) as queries:
+        assert lookups.study(study.slug).pk == study.pk and lookups.study("none") is None
+    assert [q["sql"].split("(")[0] for q in queries] == ["EXECUTE rater_0"] * 2 and prepared() == 1
+    settings.RATER_PREPARED_STATEMENTS = False
+    with CaptureQueriesContext(connection) as queries:
+        assert lookups.study(study.slug).pk == study.pk
+    assert queries[0]["sql"].startswith("SELECT ")
+    settings.RATER_PREPARED_STATEMENTS = True
+
+    connection.close()  # a new connection prepares again
+    assert lookups.study(study.slug).pk == study.pk and prepared() == 1
+    pid = connection.connection.info.backend_pid
+    params = {k: v for k, v in connection.get_connection_params().items() if k in {"dbname", "user", "host", "port",
+                                                                                "password"}}
+    with psycopg.connect(**params, autocommit=True) as other:
+        other.execute("SELECT pg_terminate_backend(%s)", [pid])
+    with pytest.raises(OperationalError) as cut:
+        lookups.study(study.slug)
+    assert dbretry.dropped(cut.value)
+    connection.close()
+    assert lookups.study(study.slug).pk == study.pk  # prepared again on the fresh connection
