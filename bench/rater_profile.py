@@ -96,15 +96,20 @@ def _pg_cpu(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def measure(slug: str, raters: int, profile: cProfile.Profile | None, clock, redis_pid: int = 0
+_clients: dict = {}
+
+
+def measure(slug: str, raters: int, profile: cProfile.Profile | None, clock, redis_pid: int = 0, variant: str = ""
             ) -> tuple[float, float, int]:
     """(this process's CPU seconds, its PostgreSQL backend's and Redis's, task cycles) for `raters` whole
-    sessions."""
+    sessions. One handler per variant, its middleware built once (as in a gunicorn worker) at its first
+    request, which the warm-up makes: building it (whitenoise indexes every static file) is not a request's
+    cost. A new browser per rater."""
     from django.db import connection
     from django.test import Client
 
     cycles, cpu, pg = 0, 0.0, 0.0
-    client = Client()  # one handler (its middleware built once, as in a gunicorn worker); a new browser per rater
+    client = _clients.setdefault(variant, Client())
     for i in range(raters):
         client.cookies.clear()
         connection.ensure_connection()
@@ -186,11 +191,12 @@ def main() -> int:
             totals = {name: [0.0, 0.0, 0] for name in runs}
             for name in runs:
                 configure(set(name.split("+")) - {"none"})
-                measure(f"warm-{name.replace('+', '-')}", 2, None, clock)  # first requests: imports, template compilation
+                measure(f"warm-{name.replace('+', '-')}", 2, None, clock, variant=name)  # first requests: imports, template compilation
             for rnd in range(args.rounds):  # interleaved, so a change in the box's load hits both alike
                 for name in runs:
                     configure(set(name.split("+")) - {"none"})
-                    cpu, pg, cycles = measure(f"run-{name.replace('+', '-')}", args.raters, None, clock, stack.procs["redis"].pid)
+                    cpu, pg, cycles = measure(f"run-{name.replace('+', '-')}", args.raters, None, clock, stack.procs["redis"].pid,
+                                              name)
                     for j, v in enumerate((cpu, pg, cycles)):
                         totals[name][j] += v
             for name in runs:
@@ -205,7 +211,7 @@ def main() -> int:
                 configure(set())
                 prof = cProfile.Profile(time.process_time)  # CPU time: waiting for PostgreSQL is not this process's
                 stack.seed("profiled", items=args.raters * args.tasks, k=1, per=args.tasks)
-                _, _, cycles = measure("profiled", args.raters, prof, clock)
+                _, _, cycles = measure("profiled", args.raters, prof, clock, variant="none")
                 stats = pstats.Stats(prof)
                 parts: dict[str, float] = {}
                 for (filename, _, _), (_, _, tt, _, _) in stats.stats.items():

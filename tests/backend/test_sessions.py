@@ -61,3 +61,38 @@ def test_a_delete_reaches_the_cache(redis_sessions):
     SessionStore(key).delete()
     assert caches["sessions"].get(SessionStore.cache_key_prefix + key) is None
     assert SessionStore(key).load() == {}
+
+
+@pytest.mark.django_db(transaction=True)
+def test_a_new_session_is_one_insert(redis_sessions):
+    """No 'is this key taken?' query first and no BEGIN/COMMIT around the one INSERT outside a transaction."""
+    with CaptureQueriesContext(connection) as queries:
+        key = _saved({"a": 1})
+    assert [q["sql"].split()[0] for q in queries] == ["INSERT"], [q["sql"] for q in queries]
+    assert SessionStore(key)["a"] == 1
+    s = SessionStore(key)
+    s["a"] = 2
+    with CaptureQueriesContext(connection) as queries:
+        s.save()
+    assert [q["sql"].split()[0] for q in queries] == ["UPDATE"] and SessionStore(key)["a"] == 2
+
+
+@pytest.mark.django_db(transaction=True)
+def test_a_taken_key_is_drawn_again(redis_sessions, monkeypatch):
+    from django.db import transaction
+
+    from backend import sessions
+
+    taken = _saved({"a": 1})
+    draws = iter([taken, taken, "x" * 32, taken, "y" * 32])
+    monkeypatch.setattr(sessions, "get_random_string", lambda *a: next(draws))
+    s = SessionStore()
+    s["b"] = 1
+    s.save()  # the INSERT refuses the taken key twice, the third draw is stored
+    assert s.session_key == "x" * 32 and SessionStore("x" * 32)["b"] == 1 and SessionStore(taken)["a"] == 1
+    with transaction.atomic():  # inside a transaction: the refusal is a savepoint's, the transaction goes on
+        s = SessionStore()
+        s["c"] = 1
+        s.save()
+        assert s.session_key == "y" * 32 and SessionStore(taken)["a"] == 1
+    assert SessionStore("y" * 32)["c"] == 1
