@@ -1,9 +1,9 @@
 """One rater's assignment in a study: consent, the task to show now (quiz first when the study asks for
 qualification), the page's "Task 3 of 8", and its end with the provider's completion code."""
-from django.db import IntegrityError, connection, transaction
+from django.db import connection, transaction
 from django.db.models import Q
 
-from backend.raters import clock, providers
+from backend.raters import clock, lookups, providers
 from backend.raters.models import Assignment, Rater, Task
 from backend.raters.pool import (
     PENDING,
@@ -20,15 +20,16 @@ from backend.studies.models import Study
 
 
 def start_assignment(study: Study, identity: providers.Identity, consent: bool) -> Assignment:
-    """Record the consent decision; one assignment per rater and study (a second call returns the first)."""
-    rater, _ = Rater.objects.get_or_create(provider=identity.provider, external_id=identity.external_id)
+    """Record the consent decision; one assignment per rater and study (a second call returns the first).
+    Two plain INSERTs, each doing nothing on a conflict with the row a concurrent request (or an earlier
+    study, for the rater) stored; only then is that row read."""
+    rater = Rater(provider=identity.provider, external_id=identity.external_id)
+    if not lookups.insert(rater, conflict="provider, external_id"):
+        rater = Rater.objects.get(provider=identity.provider, external_id=identity.external_id)
     now = clock.now()
-    try:
-        with transaction.atomic():
-            assignment = Assignment.objects.create(study=study, rater=rater, external=identity.params,
-                                                   consented_at=now if consent else None)
-    except IntegrityError:
-        return Assignment.objects.get(study=study, rater=rater)
+    assignment = Assignment(study=study, rater=rater, external=identity.params, consented_at=now if consent else None)
+    if not lookups.insert(assignment, conflict="study_id, rater_id"):
+        return Assignment.objects.select_related("rater").get(study=study, rater=rater)
     if not consent:
         finish(assignment, Assignment.Status.NO_CONSENT, now)
     return assignment

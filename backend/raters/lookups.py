@@ -1,6 +1,6 @@
 """The rater pages' hot reads and writes as plain SQL: the study by its slug, the rater's assignment, the task
 with its assignment, rater, study, item and clip (every task page and submission), the task's candidates with
-their clips (every task page), the submission's UPDATE and the hand-out's INSERT.
+their clips (every task page), the submission's UPDATE, the hand-out's INSERT and the consent's two.
 
 The ORM spends about 2 ms of CPU compiling a five-table select_related and 1 ms the candidates' query, more
 than the database spends running them (docs/load.md); written out they cost a tenth of that. The rows become
@@ -175,16 +175,34 @@ def update_pending(task_id: int, **values) -> int:
         return cursor.rowcount
 
 
-def insert_task(**values) -> Task:
-    """Task.objects.create(**values) (Task has no save() of its own and no signal receivers)."""
-    task = Task(**values)
-    fields = [f for f in Task._meta.concrete_fields if not f.primary_key]
-    params = [f.get_db_prep_save(f.pre_save(task, True), connection) for f in fields]
-    sql = (f"INSERT INTO raters_task ({', '.join(f.column for f in fields)}) "
-           f"VALUES ({', '.join(['%s'] * len(fields))})")
+def insert(obj, conflict: str = "") -> bool:
+    """obj.save(force_insert=True) as one plain INSERT (values through the fields' pre_save and
+    get_db_prep_save, as the ORM's; the rater models have no save() of their own and no signal receivers).
+    `conflict`: the unique columns whose conflict makes it insert nothing (ON CONFLICT … DO NOTHING, on
+    PostgreSQL and SQLite alike) instead of raising IntegrityError. Whether it inserted; obj.pk is then set."""
+    model = type(obj)
+    fields = [f for f in model._meta.concrete_fields if not f.primary_key]
+    params = [f.get_db_prep_save(f.pre_save(obj, True), connection) for f in fields]
+    sql = (f"INSERT INTO {model._meta.db_table} ({', '.join(f.column for f in fields)}) "
+           f"VALUES ({', '.join(['%s'] * len(fields))})" + (f" ON CONFLICT ({conflict}) DO NOTHING" if conflict else ""))
     returning = connection.features.can_return_columns_from_insert
     with connection.cursor() as cursor:
         cursor.execute(sql + (" RETURNING id" if returning else ""), params)
-        task.pk = cursor.fetchone()[0] if returning else cursor.lastrowid
-    task._state.adding, task._state.db = False, connection.alias
+        if returning:
+            row = cursor.fetchone()
+            if row is None:
+                return False
+            obj.pk = row[0]
+        elif conflict and cursor.rowcount == 0:
+            return False
+        else:
+            obj.pk = cursor.lastrowid
+    obj._state.adding, obj._state.db = False, connection.alias
+    return True
+
+
+def insert_task(**values) -> Task:
+    """Task.objects.create(**values)."""
+    task = Task(**values)
+    insert(task)
     return task

@@ -118,3 +118,24 @@ def test_prepared_once_per_connection_and_errors_stay_djangos(settings):
     assert dbretry.dropped(cut.value)
     connection.close()
     assert lookups.study(study.slug).pk == study.pk  # prepared again on the fresh connection
+
+
+def test_consent_inserts_as_the_orm_creates():
+    """start_assignment's plain INSERTs: the instances it returns equal the rows read back through the ORM (its
+    defaults, auto_now_add, JSON); a second consent returns the first assignment, a rater known from another
+    study is reused, a declined consent is finished."""
+    from backend.raters import assignments, providers
+    from backend.raters.models import Assignment, Rater
+
+    study, other = live_study(n_items=2), live_study(slug="s2", n_items=2)
+    ident = providers.Identity("prolific", "p9", {"STUDY_ID": "x", "SESSION_ID": "y"})
+    mine = assignments.start_assignment(study, ident, consent=True)
+    orm = Assignment.objects.select_related("rater").get(pk=mine.pk)
+    assert fields(mine) == fields(orm) and fields(mine.rater) == fields(orm.rater)
+    assert mine.status == Assignment.Status.ACTIVE and mine.external == {"STUDY_ID": "x", "SESSION_ID": "y"}
+    again = assignments.start_assignment(study, ident, consent=False)
+    assert again.pk == mine.pk and again.consented_at == orm.consented_at and Assignment.objects.count() == 1
+    declined = assignments.start_assignment(other, ident, consent=False)
+    assert declined.rater.pk == mine.rater.pk and Rater.objects.count() == 1
+    assert fields(Assignment.objects.get(pk=declined.pk)) == fields(declined)
+    assert declined.status == Assignment.Status.NO_CONSENT and declined.consented_at is None
