@@ -103,7 +103,7 @@ def beam_search(model, state, n: int, *, sos: int, eos: int, beam_size: int = 2,
     scores, idx = first.topk(k, -1)  # (n, k)
     seqs = torch.full((n, k, max_len), -1, dtype=torch.long, device=device)
     seqs[:, :, 0], seqs[:, :, 1] = sos, idx
-    state = state.select(torch.arange(n, device=device).repeat_interleave(k), torch.arange(n, device=device), k)
+    state = state.select(torch.arange(n, device=device).repeat_interleave(k), None, k)  # every memory row stays
     alive = torch.arange(n)
     results: list[list[int] | None] = [None] * n
     positions = torch.arange(1, max_len + 1, device=device)

@@ -90,6 +90,18 @@ class PositionalEncoding(nn.Module):
         return x + self.positional_encoding[start:start + n]
 
 
+def scaled_dot_product(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None,
+                       dropout: nn.Dropout) -> torch.Tensor:
+    """The official attention, step for step: softmax((q/√d_k)·kᵀ) with masked keys at -inf (the official -1e9
+    gives the same weights: no row here is ever fully masked), dropout on the weights, times v. Written out
+    rather than ``F.scaled_dot_product_attention``: that kernel is tiled for long sequences, and on decoding's
+    one or two query positions it took 2–3.5× as long on CPU (a fifth of a beam search's time)."""
+    scores = torch.matmul(q / q.shape[-1] ** 0.5, k.transpose(-2, -1))
+    if mask is not None:
+        scores = scores.masked_fill(~mask, float("-inf"))
+    return torch.matmul(dropout(F.softmax(scores, dim=-1)), v)
+
+
 class MultiHeadAttention(nn.Module):
     def __init__(self, d_model: int, n_head: int, dropout: float):
         super().__init__()
@@ -117,10 +129,7 @@ class MultiHeadAttention(nn.Module):
         if group > 1:
             q = q.view(b // group, group, self.n_head, length, self.d_k).transpose(1, 2)
             q = q.reshape(b // group, self.n_head, group * length, self.d_k)
-        # softmax(q·kᵀ/√d_k) with masked keys left out, dropout on the weights: the official attention (its
-        # -1e9 fill and this kernel's exclusion agree: no row here is ever fully masked)
-        out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask.bool(),
-                                             dropout_p=self.dropout.p if self.training else 0.0)
+        out = scaled_dot_product(q, k, v, None if mask is None else mask.bool(), self.dropout)
         if group > 1:
             out = out.view(b // group, self.n_head, group, length, self.d_k).transpose(1, 2)
         out = out.reshape(b, self.n_head, length, self.d_k).transpose(1, 2).reshape(b, length, d)
@@ -205,7 +214,7 @@ class KVCache:
 
     def select(self, rows: torch.Tensor, memory_rows: torch.Tensor | None = None, group: int | None = None):
         """Keep/reorder decoder ``rows``. With one decoder row per memory row the memory rows follow; otherwise
-        ``memory_rows`` says which memory rows stay (beam search drops finished clips) and ``group`` sets the
+        ``memory_rows`` says which memory rows stay (None: all; beam search drops finished clips) and ``group`` sets the
         new decoder rows per memory row (beam search widens 1 → beam after its first step)."""
         if self.slf is None:
             raise RuntimeError("this decoding state was already handed on by select()")
@@ -233,8 +242,9 @@ class KVCache:
                 dk, dv = (b[: len(rows)] for b in self.spare[i])
             else:
                 dk, dv = k.new_empty((len(rows), *k.shape[1:])), v.new_empty((len(rows), *v.shape[1:]))
-            torch.index_select(k[:, :, :t], 0, rows, out=dk[:, :, :t])
-            torch.index_select(v[:, :, :t], 0, rows, out=dv[:, :, :t])
+            # gathered whole, then copied in: index_select into the strided view itself is an element-wise loop
+            dk[:, :, :t] = k[:, :, :t].index_select(0, rows)
+            dv[:, :, :t] = v[:, :, :t].index_select(0, rows)
             slf.append((dk, dv))
             spare.append((k, v))
         self.slf = None  # its buffers now belong to the new state
@@ -295,7 +305,9 @@ class Decoder(nn.Module):
         projected to every layer's keys/values once."""
         if not cached:
             return PrefixState(memory, src_mask)
-        return KVCache([layer.enc_attn.project_kv(memory) for layer in self.layer_stack], src_mask.unsqueeze(1))
+        # contiguous (B, H, S, d_k): as strided head views of (B, S, d) every step's attention would copy them
+        mem = [tuple(t.contiguous() for t in layer.enc_attn.project_kv(memory)) for layer in self.layer_stack]
+        return KVCache(mem, src_mask.unsqueeze(1))
 
     def step(self, tokens: torch.Tensor, state: KVCache | PrefixState) -> torch.Tensor:
         """Feed one token per row (B,) at position state.length; updates the state; returns (B, d)."""
