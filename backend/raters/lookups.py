@@ -73,6 +73,7 @@ def _fields(model, vendor: str) -> tuple:
                                          for c in cols]
 
 
+@cache
 def _columns(model, alias: str) -> str:
     return ", ".join(f"{alias}.{f.column}" for f in model._meta.concrete_fields)
 
