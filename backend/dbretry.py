@@ -16,6 +16,12 @@ while the database was still being cut (3 more runs: 3 × 500 at load 13, each r
 every 0.4 s); what a rater can wait is what bounds it. 15 s outlasts a PostgreSQL restart and the fault test's
 storm (12 cuts 0.4 s apart, 5–8 s under load) and stays under gunicorn's and a browser's timeouts; a database
 that stays away still gets the 500 page, once the budget is spent.
+
+With this retry in place, Django's health check (CONN_HEALTH_CHECKS: a `SELECT 1` before a request's first
+query on a persistent connection) is skipped for the requests that pass through here: a connection that died
+between requests fails the request's first statement, before anything was written, and the request runs again
+on a fresh connection, as for a cut in its middle. That is one round trip less on every request (three a rater
+task cycle). With DB_DROPPED_RETRY_SECONDS = 0 (no retry) the health check stays.
 """
 import contextlib
 import logging
@@ -80,9 +86,13 @@ def _track_writes(execute, sql, params, many, context):
 class RetryDroppedConnectionMiddleware:
     def __init__(self, get_response):
         self.get_response = get_response
+        self.retries = float(getattr(settings, "DB_DROPPED_RETRY_SECONDS", 15)) > 0
 
     def _run(self, request):
         _state.active, _state.dropped, _state.wrote = True, False, False
+        if self.retries:
+            for conn in connections.all(initialized_only=True):
+                conn.health_check_done = True  # the retry below replaces a dead connection (module docstring)
         wrappers = [c.execute_wrapper(_track_writes) for c in connections.all()]
         try:
             with contextlib.ExitStack() as stack:

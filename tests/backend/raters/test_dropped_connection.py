@@ -77,3 +77,42 @@ def test_what_counts_as_a_lost_connection():
     kept = OperationalError("x")
     kept.__cause__ = _Cause("55P03")  # lock not available
     assert dbretry._lost_connection(lost) and not dbretry._lost_connection(kept)
+
+
+@pytest.mark.postgres
+@pytest.mark.django_db(transaction=True)
+def test_a_connection_dropped_between_requests_is_replaced_without_a_health_check(monkeypatch, settings):
+    """No SELECT 1 before a request's first query (CONN_HEALTH_CHECKS): a connection the server dropped between
+    requests fails the first statement, and the request runs again on a fresh one. Without the retry
+    (DB_DROPPED_RETRY_SECONDS = 0) the health check stays."""
+    import psycopg
+    from django.db import close_old_connections, connection, connections
+
+    if connection.vendor != "postgresql":
+        pytest.skip("pg_terminate_backend is PostgreSQL's")
+    assert connection.settings_dict["CONN_HEALTH_CHECKS"] and connection.settings_dict["CONN_MAX_AGE"]
+    checks = []
+    wrapper = type(connections["default"])
+    real = wrapper.is_usable
+    monkeypatch.setattr(wrapper, "is_usable", lambda self: checks.append(1) or real(self))
+    rater = Client(raise_request_exception=False)
+    join(rater, live_study(items_per_assignment=2, min_seconds=1))
+    url = rater.get("/r/s1/next/")["Location"]
+
+    def get(client, path):  # what the real handler does at request_started (the test client leaves it out)
+        close_old_connections()
+        return client.get(path)
+
+    pid = connection.connection.info.backend_pid
+    params = {k: v for k, v in connection.get_connection_params().items() if k in {"dbname", "user", "host", "port",
+                                                                                "password"}}
+    with psycopg.connect(**params, autocommit=True) as other:
+        other.execute("SELECT pg_terminate_backend(%s)", [pid])
+    response = get(rater, url)
+    assert response.status_code == 200 and connection.connection.info.backend_pid != pid
+    assert get(rater, url).status_code == 200 and not checks
+
+    settings.DB_DROPPED_RETRY_SECONDS = 0
+    plain = Client(raise_request_exception=False)
+    plain.cookies = rater.cookies
+    assert get(plain, url).status_code == 200 and checks  # a new handler: its middleware reads the setting
