@@ -13,7 +13,9 @@ rounding only, ~1e-6 relative, which tests/unit/tm2t/test_tm2t_vq_fast.py bounds
   2t+1 = (w0+w1)·x[t] + w2·x[t+1] (3 products per input column; the doubled input would cost 6).
 
 Everything here is time-major (B, T, C), the GEMMs' natural layout, so no transposes; rows of different lengths
-are exact as in ``vq.py``: every layer's output is zeroed past each row's own length.
+are exact as in ``vq.py``: every layer's output is zeroed past each row's own length. A channel count that is
+not a multiple of 8 (the 263 pose features of the last two layers) is carried with zero channels up to the next
+multiple and cut at the end: MKL ran (2940×1024)·(1024×789) at two thirds the rate of ·(1024×792).
 """
 from __future__ import annotations
 
@@ -43,6 +45,16 @@ def _mask(x: torch.Tensor, lengths: torch.Tensor | None) -> torch.Tensor:
 _G = torch.tensor([[1 / 4, 0, 0], [-1 / 6, -1 / 6, -1 / 6], [-1 / 6, 1 / 6, -1 / 6],
                    [1 / 24, 1 / 12, 1 / 6], [1 / 24, -1 / 12, 1 / 6], [0, 0, 1]], dtype=torch.float64)
 TILE = 4  # outputs per tile
+LANE = 8  # channel counts are padded to a multiple of this (see the module docstring)
+
+
+def lane_width(n: int) -> int:
+    return -(-n // LANE) * LANE
+
+
+def _pad_to(w: torch.Tensor, rows: int, cols: int) -> torch.Tensor:
+    """w (..., r, c) with zero rows and columns appended up to (rows, cols)."""
+    return F.pad(w, (0, cols - w.shape[-1], 0, rows - w.shape[-2]))
 
 
 class WinogradConv:
@@ -51,10 +63,13 @@ class WinogradConv:
     of 3). The input and output transforms are a few additions on strided views of the tiles, written in
     place: at 1024 channels they cost less than the GEMM columns they save."""
 
-    def __init__(self, conv: nn.Conv1d):
+    def __init__(self, conv: nn.Conv1d, c_in: int | None = None, c_out: int | None = None):
+        """``c_in``/``c_out``: the widths the channels are carried at (zero channels past the conv's own)."""
         w = conv.weight.detach().double()  # (C_out, C_in, 3)
-        self.filters = torch.einsum("jk,ock->jco", _G, w).to(conv.weight.dtype).contiguous()  # (6, C_in, C_out)
-        self.bias = conv.bias.detach()
+        c_in, c_out = c_in or w.shape[1], c_out or w.shape[0]
+        filters = torch.einsum("jk,ock->jco", _G, w).to(conv.weight.dtype)  # (6, C_in, C_out)
+        self.filters = _pad_to(filters, c_in, c_out).contiguous()
+        self.bias = F.pad(conv.bias.detach(), (0, c_out - w.shape[0]))
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Time-major x (B, T, C_in) → (B, T, C_out)."""
@@ -81,9 +96,12 @@ class WinogradConv:
         return out if TILE * p == t else out[:, :t]
 
 
-def upsample_taps(conv: nn.Conv1d) -> torch.Tensor:
-    """The three taps of a kernel-3 convolution side by side: (C_in, 3·C_out), one GEMM for all of them."""
-    return torch.cat([conv.weight[..., k].t() for k in range(3)], 1).contiguous()
+def upsample_taps(conv: nn.Conv1d, c_in: int | None = None, c_out: int | None = None) -> torch.Tensor:
+    """The three taps of a kernel-3 convolution side by side: (C_in, 3·C_out), one GEMM for all of them; with
+    ``c_in``/``c_out`` each tap is padded with zeros to (c_in, c_out)."""
+    c_out_conv, c_in_conv, _ = conv.weight.shape
+    return torch.cat([_pad_to(conv.weight[..., k].t(), c_in or c_in_conv, c_out or c_out_conv)
+                      for k in range(3)], 1).contiguous()
 
 
 def upsample_conv3(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
@@ -106,26 +124,32 @@ class FastDecoder:
         codes = vq.quantizer.embedding.weight
         self.codes = codes
         self.steps: list[tuple] = []
-        i = 0
+        self.dim = vq.cfg.dim_pose  # the output's channels; the last layers carry them at lane_width(dim)
+        i, width = 0, vq.cfg.dim_code  # width: the channels the running tensor is carried at
         first = layers[0]
         if isinstance(first, nn.Conv1d):  # an input convolution (dim_code != hidden): a lookup
             self.steps.append(("lookup", _code_taps(codes, first), first.bias))
-            i = 1
+            i, width = 1, first.out_channels
         elif isinstance(first, ResBlock):  # the first block's first convolution: a lookup
             conv = first.model[0]
-            self.steps.append(("block_lookup", _code_taps(codes, conv), conv.bias, WinogradConv(first.model[2])))
+            self.steps.append(("block_lookup", _code_taps(codes, conv), conv.bias,
+                               WinogradConv(first.model[2], width, width)))
             i = 1
         while i < len(layers):
             layer = layers[i]
             if isinstance(layer, ResBlock):
                 c1, c2 = layer.model[0], layer.model[2]
-                self.steps.append(("block", WinogradConv(c1), WinogradConv(c2)))
+                self.steps.append(("block", WinogradConv(c1, width, width), WinogradConv(c2, width, width)))
             elif isinstance(layer, nn.Upsample):  # with the convolution after it
                 conv = layers[i + 1]
-                self.steps.append(("upsample", upsample_taps(conv), conv.bias))
-                i += 1
+                c_out = lane_width(conv.out_channels)
+                self.steps.append(("upsample", upsample_taps(conv, width, c_out),
+                                   F.pad(conv.bias.detach(), (0, c_out - conv.out_channels))))
+                i, width = i + 1, c_out
             elif isinstance(layer, nn.Conv1d):
-                self.steps.append(("conv", WinogradConv(layer)))
+                c_out = lane_width(layer.out_channels)
+                self.steps.append(("conv", WinogradConv(layer, width, c_out)))
+                width = c_out
             elif isinstance(layer, nn.LeakyReLU):
                 self.steps.append(("leaky",))
             else:
@@ -166,7 +190,7 @@ class FastDecoder:
                 x = _mask(step[1](x), lengths)
             else:  # leaky: in place, a zero stays zero
                 x = F.leaky_relu_(x, LEAK)
-        return x
+        return x if x.shape[-1] == self.dim else x[..., : self.dim]
 
 
 def _code_taps(codes: torch.Tensor, conv: nn.Conv1d) -> torch.Tensor:

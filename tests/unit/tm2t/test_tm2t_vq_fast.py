@@ -89,3 +89,15 @@ def test_changed_weights_are_seen():
     close(after, official_decode(vq, ids))
     vq.load_state_dict(VQTokenizer(VQConfig.demo()).state_dict())
     close(vq.decode(ids), official_decode(vq, ids))
+
+
+def test_pose_channels_are_carried_at_a_multiple_of_8_and_cut_at_the_end():
+    """263 features run through the last two layers as 264 (a zero channel), and the output has 263."""
+    torch.manual_seed(4)
+    vq = VQTokenizer(VQConfig.paper()).eval()
+    fast = FastDecoder.for_tokenizer(vq)
+    upsample_widths = [step[1].shape[1] // 3 for step in fast.steps if step[0] == "upsample"]
+    assert upsample_widths == [1024, 264]
+    assert fast.steps[-1][0] == "conv" and fast.steps[-1][1].filters.shape == (6, 264, 264)
+    ids = torch.randint(0, vq.cfg.n_codes, (2, 5))
+    assert vq.decode(ids).shape == (2, 20, 263)
