@@ -1,6 +1,6 @@
 """One rater's assignment in a study: consent, the task to show now (quiz first when the study asks for
 qualification), the page's "Task 3 of 8", and its end with the provider's completion code."""
-from django.db import connection, transaction
+from django.db import DatabaseError, connection, transaction
 from django.db.models import Q
 
 from backend.raters import clock, lookups, providers
@@ -39,7 +39,9 @@ def finish(assignment: Assignment, status: str, now=None) -> None:
     assignment.status = status
     assignment.completed_at = now or clock.now()
     assignment.completion_code = providers.completion_code(assignment.study, status)
-    assignment.save(update_fields=["status", "completed_at", "completion_code"])
+    # assignment.save(update_fields=…) as one plain UPDATE (the last submission of every rater makes it)
+    if not lookups.update(assignment, ["status", "completed_at", "completion_code"]):
+        raise DatabaseError("Save with update_fields did not affect any rows.")
 
 
 # A decision that found its locked item full is taken again; each try sees that item full, so this bound is

@@ -164,16 +164,43 @@ def assignment(study: Study, provider: str, external_id: str) -> Assignment | No
     return found[0]
 
 
+def update(obj, fields: list[str], where: str = "", params=()) -> int:
+    """obj.save(update_fields=fields) as one plain UPDATE by its primary key (values through the fields'
+    get_db_prep_save, as the ORM's), `where` (SQL, with `params`) added to the condition; the number of rows
+    updated."""
+    model = type(obj)
+    found = [model._meta.get_field(name) for name in fields]
+    values = [f.get_db_prep_save(getattr(obj, f.attname), connection) for f in found]
+    sets = ", ".join(f"{f.column} = %s" for f in found)
+    with connection.cursor() as cursor:
+        cursor.execute(f"UPDATE {model._meta.db_table} SET {sets} WHERE id = %s{' AND ' + where if where else ''}",
+                       [*values, obj.pk, *params])
+        return cursor.rowcount
+
+
 def update_pending(task_id: int, **values) -> int:
     """Task.objects.filter(pk=task_id, status=PENDING).update(**values): the number of rows updated (0 when
     another request got there first)."""
-    fields = [Task._meta.get_field(name) for name in values]
-    params = [f.get_db_prep_save(v, connection) for f, v in zip(fields, values.values(), strict=True)]
-    sets = ", ".join(f"{f.column} = %s" for f in fields)
+    return update(Task(id=task_id, **values), list(values), "status = %s", [Task.Status.PENDING.value])
+
+
+def rows(sql: str, params) -> list[tuple]:
+    """A SELECT's rows (prepared once per connection on PostgreSQL: execute)."""
     with connection.cursor() as cursor:
-        cursor.execute(f"UPDATE raters_task SET {sets} WHERE id = %s AND status = %s",
-                       [*params, task_id, Task.Status.PENDING.value])
-        return cursor.rowcount
+        execute(cursor, sql, params)
+        return cursor.fetchall()
+
+
+def status_counts(assignment_id: int) -> dict[str, int]:
+    """The assignment's tasks but the quiz's, counted by status (the completion page)."""
+    return dict(rows("SELECT status, COUNT(*) FROM raters_task WHERE assignment_id = %s AND purpose <> %s "
+                     "GROUP BY status", [assignment_id, Task.Purpose.QUIZ.value]))
+
+
+def has_merged_candidates(study_id: int) -> bool:
+    """Candidate.objects.filter(item__study=study, merged_into__isnull=False).exists() (the rules' wording)."""
+    return bool(rows("SELECT 1 FROM studies_candidate c JOIN studies_item i ON i.id = c.item_id WHERE i.study_id = %s "
+                     "AND c.merged_into_id IS NOT NULL LIMIT 1", [study_id]))
 
 
 def insert(obj, conflict: str = "") -> bool:

@@ -187,12 +187,7 @@ def _in_flight_params(now) -> list:
     return [ACCEPTED.value, PENDING.value, connection.ops.adapt_datetimefield_value(now)]
 
 
-def _rows(sql: str, params) -> list[tuple]:
-    """A SELECT's rows (prepared once per connection on PostgreSQL: lookups.execute)."""
-    with connection.cursor() as cursor:
-        lookups.execute(cursor, sql, params)
-        return cursor.fetchall()
-
+_rows = lookups.rows  # a SELECT's rows, prepared once per connection on PostgreSQL
 
 class TaskRow(NamedTuple):
     """What a hand-out needs of each task of the assignment (assignment_tasks)."""

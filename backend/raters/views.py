@@ -14,7 +14,6 @@ database connection dropped is run again (`@idempotent`, backend/dbretry.py).
 import math
 
 from django.contrib import messages
-from django.db.models import Count
 from django.http import HttpResponseNotAllowed, JsonResponse
 from django.shortcuts import redirect, render
 from django.urls import reverse
@@ -26,7 +25,7 @@ from backend.raters.models import Assignment, Task
 from backend.raters.ranking import example
 from backend.studies import access, protocols
 from backend.studies.access import study_view
-from backend.studies.models import Candidate, Item, Study
+from backend.studies.models import Item, Study
 
 NOT_OPEN = {
     Study.Status.CLOSED: ("This study is closed", "Thank you for your interest: this study no longer takes ratings."),
@@ -78,7 +77,7 @@ def rules(study: Study) -> list[tuple[str, str]]:
     things = "descriptions" if study.kind == Study.Kind.CAPTION_RANKING else "motions"
     shown = "motion" if study.kind == Study.Kind.CAPTION_RANKING else "description"
     # An item whose identical candidates were merged shows fewer than n (backend/studies/duplicates.py).
-    merged = Candidate.objects.filter(item__study=study, merged_into__isnull=False).exists()
+    merged = lookups.has_merged_candidates(study.pk)
     count = f"up to {n} {things}, numbered from 0" if merged else f"{n} {things}, numbered 0–{n - 1}"
     how = (f"For each {shown} you see {count} in a random order. Rank them from the most to the "
            f"least preferred by typing the numbers separated by commas, e.g. {example(n)}. Every number must appear exactly "
@@ -381,8 +380,7 @@ def done(request, slug):
         return redirect("raters:start", slug=slug)
     if assignment.status == Assignment.Status.ACTIVE and assignment.consented_at:
         return redirect("raters:next", slug=slug)
-    tally = dict(assignment.tasks.exclude(purpose=Task.Purpose.QUIZ).order_by().values_list("status")
-                 .annotate(n=Count("id")))  # one query for every status
+    tally = lookups.status_counts(assignment.pk)  # one query for every status
     counts = {s: tally.get(s, 0) for s in Task.Status.values}
     context = {"study": study, "assignment": assignment, "completion": providers.completion(study, assignment),
                "counts": counts, "Status": Assignment.Status}

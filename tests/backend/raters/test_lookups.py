@@ -139,3 +139,38 @@ def test_consent_inserts_as_the_orm_creates():
     assert declined.rater.pk == mine.rater.pk and Rater.objects.count() == 1
     assert fields(Assignment.objects.get(pk=declined.pk)) == fields(declined)
     assert declined.status == Assignment.Status.NO_CONSENT and declined.consented_at is None
+
+
+def test_completion_page_counts_rules_and_finish_as_the_orm():
+    """status_counts, has_merged_candidates and finish's plain UPDATE against the ORM queries they replace."""
+    from django.db import DatabaseError
+    from django.db.models import Count
+
+    from backend.raters import assignments, providers
+    from backend.raters.models import Assignment
+    from backend.studies.models import Candidate
+
+    study = live_study(n_items=3)
+    mine = assignments.start_assignment(study, providers.Identity("prolific", "p7", {}), consent=True)
+    for n, (item, status) in enumerate(zip(study.items.all(), ["accepted", "accepted", "rejected_too_fast"],
+                                           strict=False)):
+        Task.objects.create(assignment=mine, item=item, position=n, shown_order=[], status=status)
+    orm = dict(mine.tasks.exclude(purpose=Task.Purpose.QUIZ).order_by().values_list("status").annotate(n=Count("id")))
+    assert lookups.status_counts(mine.pk) == orm == {"accepted": 2, "rejected_too_fast": 1}
+
+    def merged_orm():
+        return Candidate.objects.filter(item__study=study, merged_into__isnull=False).exists()
+
+    assert lookups.has_merged_candidates(study.pk) is merged_orm() is False
+    first, second = Candidate.objects.filter(item__study=study)[:2]
+    second.merged_into = first
+    second.save()
+    assert lookups.has_merged_candidates(study.pk) is merged_orm() is True
+
+    assignments.finish(mine, Assignment.Status.COMPLETED)
+    stored = Assignment.objects.get(pk=mine.pk)
+    assert (stored.status, stored.completed_at, stored.completion_code) == (
+        Assignment.Status.COMPLETED, mine.completed_at, mine.completion_code)
+    Assignment.objects.filter(pk=mine.pk).delete()
+    with pytest.raises(DatabaseError):  # as save(update_fields=…) on a row that is gone
+        assignments.finish(mine, Assignment.Status.COMPLETED)
