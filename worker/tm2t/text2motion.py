@@ -132,8 +132,18 @@ class MotionEarlyAttDecoder(nn.Module):
 
     def start(self, enc_seq: torch.Tensor, enc_last: torch.Tensor, mask: torch.Tensor | None) -> GRUState:
         hidden = list(self.z2init(enc_last).split(self.hidden_size, dim=-1))
-        att, keys = self.att_layer, self.att_layer.W_k(enc_seq)
-        return GRUState(hidden, keys @ att.W_q.weight, keys @ att.W_q.bias, att.W_v(enc_seq), mask)
+        att = self.att_layer
+        if mask is None or torch.is_grad_enabled():
+            keys = att.W_k(enc_seq)
+            return GRUState(hidden, keys @ att.W_q.weight, keys @ att.W_q.bias, att.W_v(enc_seq), mask)
+        # Only the real text steps are projected (a batch of captions is ~40 % padding); the padded ones stay
+        # zero, which the mask gives no weight (each real row gets exactly what the padded batch would give).
+        real = enc_seq[mask]
+        keys = att.W_k(real)
+        query_keys = enc_seq.new_zeros(*mask.shape, att.W_q.weight.shape[1])
+        key_bias, values = enc_seq.new_zeros(mask.shape), enc_seq.new_zeros(*mask.shape, att.dim)
+        query_keys[mask], key_bias[mask], values[mask] = keys @ att.W_q.weight, keys @ att.W_q.bias, att.W_v(real)
+        return GRUState(hidden, query_keys, key_bias, values, mask)
 
     def step(self, tokens: torch.Tensor, state: GRUState) -> torch.Tensor:
         """Feed tokens (B,); updates state.hidden; returns logits (B, vocab)."""
