@@ -204,7 +204,7 @@ def bench_t2mgpt(n: int, k: int, rng, rate: float) -> list:
 # --- motion → text ----------------------------------------------------------------------------------------
 
 def m2t_batched(m2t, tokens, cached=True):
-    return decoding.captions(m2t, tokens, method="beam", beam_size=2, max_len=30, cached=cached)  # 256 a batch
+    return decoding.captions(m2t, tokens, method="beam", beam_size=2, max_len=30, cached=cached)  # 512 a batch
 
 
 def m2t_one_at_a_time(m2t, tokens, cached=True):

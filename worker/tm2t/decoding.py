@@ -165,7 +165,7 @@ def motion_source(token_lists: list[list[int]], n_codes: int, device) -> torch.T
 @torch.inference_mode()
 def captions(m2t, token_lists: list[list[int]], *, method: str = "beam", beam_size: int = 2, max_len: int = 30,
              alpha: float = 0.7, top_k: int | None = 3, temperature: float = 1.0, seed: int | None = None,
-             batch_size: int = 256, cached: bool = True) -> list[list[int]]:
+             batch_size: int = 512, cached: bool = True) -> list[list[int]]:
     """Word ids (no sos/eos) for each motion token list. Clips are decoded in chunks of ``batch_size``, sorted
     by length (the encoder runs them 16 at a time, so that little padding is encoded). ``method``: beam, greedy or sample. For beam search
     ``max_len`` is the official ``max_seq_len`` (sos and eos counted: at most ``max_len - 2`` words); for greedy
