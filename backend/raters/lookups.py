@@ -40,7 +40,8 @@ def execute(cursor, sql: str, params) -> None:
     prepares again. Prepared statements outlive a rolled-back transaction, so one prepared inside a failed
     decision stays valid. SQLite caches its statements itself: there the SQL runs as it is. Only for
     statements that write nothing: backend/dbretry.py tells writes by their first word. The setting
-    RATER_PREPARED_STATEMENTS = False sends them as they are (bench/rater_profile.py compares the two)."""
+    RATER_PREPARED_STATEMENTS = False sends them as they are (bench/rater_profile.py compares the two); it must
+    be off behind a pooler that shares server connections between clients (pgbouncer in transaction mode)."""
     if connection.vendor != "postgresql" or not getattr(settings, "RATER_PREPARED_STATEMENTS", True):
         cursor.execute(sql, params)
         return
