@@ -17,7 +17,9 @@ Prints, from one run:
   key/value cache vs one at a time, and vs the release's own loop (one text at a time, the whole prefix run
   again for each new code), both measured on a subset and scaled to N (``--family t2mgpt`` runs this part
   alone; ``--t2mgpt-subset``);
-With random weights eos is almost never the most likely token, so every motion runs to 49 tokens and every
+Text→motion's batched run is timed after a warm-up on two texts: what our code builds once per set of weights
+(the tokenizer decoder's tables and transformed filters, ~0.4 s) is built there, as a worker builds it on its first
+request. With random weights eos is almost never the most likely token, so every motion runs to 49 tokens and every
 caption to 30 positions: the longest case. Inputs are random word vectors and random token sequences
 (lengths as in HumanML3D: captions of 5–22 tokens, clips of 10–49 tokens).
 """
@@ -303,6 +305,7 @@ def main() -> None:
         vq, t2m = VQTokenizer(VQConfig.paper()).eval(), TextToMotion(TextToMotionConfig.paper()).eval()
         mean, std = np.zeros(263, np.float32), np.ones(263, np.float32)
         lens = torch.from_numpy(rng.integers(5, 23, size=n))
+        t2m_batched(t2m, vq, mean, std, torch.randn(2, 22, 300), lens[:2])  # warm-up, as above
         _, t_batch = timed(lambda: t2m_batched(t2m, vq, mean, std, torch.randn(n, 22, 300), lens))
         report("TM2T t2m batched (same run)", t_batch, None, None)
         print_rows(rows, rate)
@@ -316,6 +319,9 @@ def main() -> None:
     # text → motion
     lens = torch.from_numpy(rng.integers(5, 23, size=n))
     embs = torch.randn(n, 22, 300)
+    # Warm-up on two texts: builds what our code makes once per set of weights (the tokenizer decoder's
+    # tables and transformed filters, ~0.4 s; the step's token table), as a worker does on its first request.
+    t2m_batched(t2m, vq, mean, std, embs[:2], lens[:2])
     motions, t_batch = timed(lambda: t2m_batched(t2m, vq, mean, std, embs, lens))
     n_frames = sum(len(m) for m in motions)
     f_t2m = flops(lambda: t2m_batched(t2m, vq, mean, std, embs, lens))
