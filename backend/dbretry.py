@@ -86,11 +86,10 @@ def _track_writes(execute, sql, params, many, context):
 class RetryDroppedConnectionMiddleware:
     def __init__(self, get_response):
         self.get_response = get_response
-        self.retries = float(getattr(settings, "DB_DROPPED_RETRY_SECONDS", 15)) > 0
 
-    def _run(self, request):
+    def _run(self, request, retries: bool):
         _state.active, _state.dropped, _state.wrote = True, False, False
-        if self.retries:
+        if retries:
             for conn in connections.all(initialized_only=True):
                 conn.health_check_done = True  # the retry below replaces a dead connection (module docstring)
         wrappers = [c.execute_wrapper(_track_writes) for c in connections.all()]
@@ -104,8 +103,9 @@ class RetryDroppedConnectionMiddleware:
 
     def __call__(self, request):
         start = time.monotonic()
-        deadline = start + float(getattr(settings, "DB_DROPPED_RETRY_SECONDS", 15))
-        response, runs = self._run(request), 1
+        budget = float(getattr(settings, "DB_DROPPED_RETRY_SECONDS", 15))
+        deadline = start + budget
+        response, runs = self._run(request, budget > 0), 1
         while _state.dropped and response.status_code >= 500:
             match = getattr(request, "resolver_match", None)
             if _state.wrote and not getattr(getattr(match, "func", None), "retry_after_write", False):
@@ -124,5 +124,5 @@ class RetryDroppedConnectionMiddleware:
                     conn.close()  # the next query opens a fresh one
             request.db_retried = True  # a view can tell a later run (backend/raters/views.py)
             time.sleep(pause)
-            response, runs = self._run(request), runs + 1
+            response, runs = self._run(request, True), runs + 1
         return response

@@ -130,6 +130,9 @@ WHITENOISE_USE_FINDERS = DEBUG or _env_bool("WHITENOISE_USE_FINDERS")
 # A request whose database connection dropped runs again until this many seconds after it arrived
 # (backend/dbretry.py).
 DB_DROPPED_RETRY_SECONDS = float(os.environ.get("DB_DROPPED_RETRY_SECONDS", "15"))
+# The rater pages' hot reads prepared once per PostgreSQL connection (backend/raters/lookups.py); off behind a
+# pooler that shares server connections between clients (pgbouncer in transaction mode).
+RATER_PREPARED_STATEMENTS = _env_bool("RATER_PREPARED_STATEMENTS", True)
 # Rater requests mark expired tasks abandoned at most this often per study and process (seconds).
 RATER_EXPIRY_INTERVAL = float(os.environ.get("RATER_EXPIRY_INTERVAL", "15"))
 

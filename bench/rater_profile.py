@@ -138,7 +138,7 @@ def configure(off: set[str], saved: dict = {}) -> None:  # noqa: B006 - this tre
     from django.db import connection
 
     if not saved:
-        saved.update({k: getattr(settings, k, True) for path in FAST_PATHS.values() for k in path})
+        saved.update({k: getattr(settings, k) for path in FAST_PATHS.values() for k in path})
     for name, values in FAST_PATHS.items():
         for key, value in values.items():
             setattr(settings, key, value if name in off else saved[key])

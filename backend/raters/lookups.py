@@ -42,7 +42,7 @@ def execute(cursor, sql: str, params) -> None:
     statements that write nothing: backend/dbretry.py tells writes by their first word. The setting
     RATER_PREPARED_STATEMENTS = False sends them as they are (bench/rater_profile.py compares the two); it must
     be off behind a pooler that shares server connections between clients (pgbouncer in transaction mode)."""
-    if connection.vendor != "postgresql" or not getattr(settings, "RATER_PREPARED_STATEMENTS", True):
+    if connection.vendor != "postgresql" or not settings.RATER_PREPARED_STATEMENTS:
         cursor.execute(sql, params)
         return
     raw = connection.connection

@@ -167,7 +167,7 @@ def plan(assignment: Assignment) -> tuple[int, set[int]]:
 def has_open_items(study: Study) -> bool:
     """Is there anything a new rater could rate? (A regular, non-gold item with fewer than ratings_per_item live
     tasks; every rater's study link asks, so plain SQL as item_order.)"""
-    return bool(_rows(f"SELECT 1 FROM studies_item i WHERE i.study_id = %s AND i.check_kind = '' AND i.is_gold = %s "
+    return bool(lookups.rows(f"SELECT 1 FROM studies_item i WHERE i.study_id = %s AND i.check_kind = '' AND i.is_gold = %s "
                       f"AND (SELECT COUNT(*) FROM raters_task t WHERE t.item_id = i.id AND {_IN_FLIGHT}) < %s LIMIT 1",
                       [study.pk, False, *_in_flight_params(clock.now()), study.ratings_per_item]))
 
@@ -187,8 +187,6 @@ def _in_flight_params(now) -> list:
     return [ACCEPTED.value, PENDING.value, connection.ops.adapt_datetimefield_value(now)]
 
 
-_rows = lookups.rows  # a SELECT's rows, prepared once per connection on PostgreSQL
-
 class TaskRow(NamedTuple):
     """What a hand-out needs of each task of the assignment (assignment_tasks)."""
 
@@ -204,7 +202,7 @@ def lock_assignment(assignment_id: int) -> tuple[str, bool] | None:
     """(status, consented) of the assignment, read after taking its row lock: one decision at a time per rater
     (a double-clicked /next/ waits for the first). SQLite: BEGIN IMMEDIATE already holds the write lock."""
     lock = " FOR UPDATE" if connection.vendor == "postgresql" else ""
-    rows = _rows(f"SELECT status, consented_at FROM raters_assignment WHERE id = %s{lock}", [assignment_id])
+    rows = lookups.rows(f"SELECT status, consented_at FROM raters_assignment WHERE id = %s{lock}", [assignment_id])
     return (rows[0][0], rows[0][1] is not None) if rows else None
 
 
@@ -212,7 +210,7 @@ def assignment_tasks(assignment_id: int) -> list[TaskRow]:
     """The assignment's tasks by position, with their items' check sources: its pending task, how many it has
     and which items it must not get, in one query. Under the assignment's lock (a statement after the lock sees
     what the previous holder committed)."""
-    return [TaskRow(*r) for r in _rows(
+    return [TaskRow(*r) for r in lookups.rows(
         "SELECT t.id, t.item_id, t.purpose, t.position, t.status, i.check_source_id FROM raters_task t "
         "JOIN studies_item i ON i.id = t.item_id WHERE t.assignment_id = %s ORDER BY t.position", [assignment_id])]
 
@@ -240,7 +238,7 @@ class SlotState(NamedTuple):
 def slot_state(item_id: int, now) -> SlotState:
     """An item's live tasks (their shifts) and its shown candidates, in one query. Run after the item's lock it
     is the recount: a statement's snapshot sees what the lock's previous holder committed."""
-    rows = _rows(f"SELECT 0, t.shift FROM raters_task t WHERE t.item_id = %s AND {_IN_FLIGHT} "
+    rows = lookups.rows(f"SELECT 0, t.shift FROM raters_task t WHERE t.item_id = %s AND {_IN_FLIGHT} "
                  "UNION ALL SELECT 1, c.id FROM studies_candidate c WHERE c.item_id = %s AND c.merged_into_id IS NULL",
                  [item_id, *_in_flight_params(now), item_id])
     shifts = [v for kind, v in rows if kind == 0]
@@ -279,7 +277,7 @@ def item_order(assignment: Assignment, study: Study, blocked: set[int], now) -> 
         marks = ", ".join(["%s"] * len(blocked))
         sql += f" AND i.id NOT IN ({marks}) AND (i.check_source_id IS NULL OR i.check_source_id NOT IN ({marks}))"
         params += [*blocked, *blocked]
-    open_items = _rows(sql + " GROUP BY i.id HAVING COUNT(t.id) < %s", [*params, study.ratings_per_item])
+    open_items = lookups.rows(sql + " GROUP BY i.id HAVING COUNT(t.id) < %s", [*params, study.ratings_per_item])
     # Fewest accepted + in-flight ratings first; ties broken by a seeded per-rater hash, not by id. An adaptive
     # study with scores from a refit puts the items whose systems' intervals overlap most first
     # (backend/raters/adaptive.py); before its first refit the priorities are all 0.
@@ -307,11 +305,11 @@ def claim_slot(ranked: list[int], k: int, now) -> tuple[int, SlotState] | None:
     pk = ranked[0]
     if connection.vendor == "postgresql":
         # NO KEY UPDATE: does not block the foreign-key checks of tasks inserted for other items.
-        pk = next((pk for pk in ranked if _rows("SELECT id FROM studies_item WHERE id = %s "
+        pk = next((pk for pk in ranked if lookups.rows("SELECT id FROM studies_item WHERE id = %s "
                                                  "FOR NO KEY UPDATE SKIP LOCKED", [pk])), None)
         if pk is None:  # every open item is being claimed: wait for the best one's holder
             pk = ranked[0]
-            _rows("SELECT id FROM studies_item WHERE id = %s FOR NO KEY UPDATE", [pk])
+            lookups.rows("SELECT id FROM studies_item WHERE id = %s FOR NO KEY UPDATE", [pk])
     state = slot_state(pk, now)
     if state.live >= k:
         raise SlotTaken

@@ -150,6 +150,7 @@ class MotionEarlyAttDecoder(nn.Module):
         scores = torch.baddbmm(state.key_bias[..., None], state.query_keys, state.hidden[-1][..., None])[..., 0]
         att = self.att_layer.attend_scores(scores, state.values, state.mask)
         linear, norm_act = self.att_linear[0], self.att_linear[1:]
+        projection = None
         if torch.is_grad_enabled():
             h = linear(torch.cat([att, self.input_emb(tokens)], -1))
         else:  # the token half of the input layer is a lookup in a table made once per set of weights
@@ -158,9 +159,9 @@ class MotionEarlyAttDecoder(nn.Module):
         h = norm_act(h)
         for i, cell in enumerate(self.gru):
             h = state.hidden[i] = cell(h, state.hidden[i])
-        if torch.is_grad_enabled():
+        if projection is None:
             return self.trg_word_prj(h)
-        return F.linear(h, projection)[:, : projection.shape[0] - self._projection_pad]
+        return F.linear(h, projection)[:, : self.input_emb.num_embeddings]
 
     def _token_table(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(W_att transposed, input_emb · W_tok + b) of att_linear's Linear split into its attention and token
@@ -169,12 +170,11 @@ class MotionEarlyAttDecoder(nn.Module):
         linear, emb = self.att_linear[0], self.input_emb.weight
         key = tuple((p.data_ptr(), p._version) for p in (linear.weight, linear.bias, emb))
         if getattr(self, "_table_key", None) != key:
-            hid, n = self.hidden_size, emb.shape[0]
+            hid = self.hidden_size
             with torch.inference_mode():
-                self._projection_pad = -n % 8
                 self._table = (linear.weight[:, :hid].t().contiguous(),
                                torch.addmm(linear.bias, emb, linear.weight[:, hid:].t()),
-                               F.pad(self.trg_word_prj.weight, (0, 0, 0, self._projection_pad)))
+                               F.pad(self.trg_word_prj.weight, (0, 0, 0, -emb.shape[0] % 8)))
             self._table_key = key
         return self._table
 

@@ -57,6 +57,10 @@ def _pad_to(w: torch.Tensor, rows: int, cols: int) -> torch.Tensor:
     return F.pad(w, (0, cols - w.shape[-1], 0, rows - w.shape[-2]))
 
 
+def _padded_bias(conv: nn.Conv1d, c_out: int) -> torch.Tensor:
+    return F.pad(conv.bias.detach(), (0, c_out - conv.out_channels))
+
+
 class WinogradConv:
     """A kernel-3, stride-1, padding-1 Conv1d in F(4,3) form: the filters transformed once (made in float64,
     stored in the weights' dtype), six GEMMs of a quarter of the steps each (1.5 GEMM columns an output instead
@@ -69,7 +73,7 @@ class WinogradConv:
         c_in, c_out = c_in or w.shape[1], c_out or w.shape[0]
         filters = torch.einsum("jk,ock->jco", _G, w).to(conv.weight.dtype)  # (6, C_in, C_out)
         self.filters = _pad_to(filters, c_in, c_out).contiguous()
-        self.bias = F.pad(conv.bias.detach(), (0, c_out - w.shape[0]))
+        self.bias = _padded_bias(conv, c_out)
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Time-major x (B, T, C_in) → (B, T, C_out)."""
@@ -143,8 +147,7 @@ class FastDecoder:
             elif isinstance(layer, nn.Upsample):  # with the convolution after it
                 conv = layers[i + 1]
                 c_out = lane_width(conv.out_channels)
-                self.steps.append(("upsample", upsample_taps(conv, width, c_out),
-                                   F.pad(conv.bias.detach(), (0, c_out - conv.out_channels))))
+                self.steps.append(("upsample", upsample_taps(conv, width, c_out), _padded_bias(conv, c_out)))
                 i, width = i + 1, c_out
             elif isinstance(layer, nn.Conv1d):
                 c_out = lane_width(layer.out_channels)
